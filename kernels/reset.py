@@ -1,0 +1,134 @@
+"""Resets of the worlds whose episode ended, sampled on the device. One thread per world.
+
+Cube placement follows the authors' task: each cube's centre is uniform in a square of half-side ``xy_range`` around
+the table centre, its yaw uniform in ``[-yaw_range, yaw_range]``; the white cube is resampled until its xy distance
+to the purple cube is at least ``min_separation`` (a bounded loop; the last draw is pushed out to that distance along
+the line between the cubes if every draw failed). The arm returns to its default pose plus optional uniform noise.
+
+Randomness: every (world, episode) pair gets its own Philox stream, ``wp.rand_init(seed, world + N * episode)``, so
+a run is reproducible from its seed whatever order the worlds finish in.
+"""
+
+import warp as wp
+
+
+@wp.struct
+class ResetParams:
+    """Reset distribution (m, rad) and the per-world joint layout."""
+
+    table_x: float
+    table_y: float
+    table_z: float
+    xy_range: float
+    yaw_range: float
+    min_separation: float
+    white_size: float
+    purple_size: float
+    joint_noise: float
+    coords_per_world: int
+    dofs_per_world: int
+    white_coord: int
+    purple_coord: int
+    robot_dofs: int
+    seed: int
+
+
+@wp.func
+def place_cube(coord: int, x: float, y: float, z: float, yaw: float, joint_q_out: wp.array(dtype=float)):
+    """Write a free joint's coordinates: position, then the quaternion (x, y, z, w) of a rotation about z."""
+    joint_q_out[coord + 0] = x
+    joint_q_out[coord + 1] = y
+    joint_q_out[coord + 2] = z
+    joint_q_out[coord + 3] = 0.0
+    joint_q_out[coord + 4] = 0.0
+    joint_q_out[coord + 5] = wp.sin(0.5 * yaw)
+    joint_q_out[coord + 6] = wp.cos(0.5 * yaw)
+
+
+@wp.kernel
+def reset_worlds(
+    done_in: wp.array(dtype=wp.bool),
+    default_robot_q_in: wp.array(dtype=float),
+    params: ResetParams,
+    episode_count_inout: wp.array(dtype=wp.int32),
+    joint_q_out: wp.array(dtype=float),
+    joint_qd_out: wp.array(dtype=float),
+    joint_target_out: wp.array(dtype=float),
+    joint_target_velocity_out: wp.array(dtype=float),
+    steps_out: wp.array(dtype=wp.int32),
+    return_out: wp.array(dtype=float),
+    grasped_out: wp.array(dtype=wp.bool),
+    lifted_aligned_out: wp.array(dtype=wp.bool),
+    stacked_out: wp.array(dtype=wp.bool),
+):
+    """Reset every world with ``done_in[world]``; others are left untouched. ``joint_*`` arrays are the model's flat
+    arrays (coords / dofs of all worlds); the episode arrays have shape (N,)."""
+    world = wp.tid()
+    if not done_in[world]:
+        return
+    n = done_in.shape[0]
+    episode = episode_count_inout[world]
+    episode_count_inout[world] = episode + 1
+    rng = wp.rand_init(params.seed, world + n * episode)
+
+    coord0 = world * params.coords_per_world
+    dof0 = world * params.dofs_per_world
+    for j in range(params.robot_dofs):
+        q = default_robot_q_in[j]
+        if j < 6:
+            q = q + params.joint_noise * wp.randf(rng, -1.0, 1.0)
+        joint_q_out[coord0 + j] = q
+        joint_target_out[coord0 + j] = q
+    for j in range(params.dofs_per_world):
+        joint_qd_out[dof0 + j] = 0.0
+        joint_target_velocity_out[dof0 + j] = 0.0
+
+    r = params.xy_range
+    px = params.table_x + wp.randf(rng, -r, r)
+    py = params.table_y + wp.randf(rng, -r, r)
+    wx = params.table_x + wp.randf(rng, -r, r)
+    wy = params.table_y + wp.randf(rng, -r, r)
+    for _attempt in range(64):
+        if wp.length(wp.vec2(wx - px, wy - py)) >= params.min_separation:
+            break
+        wx = params.table_x + wp.randf(rng, -r, r)
+        wy = params.table_y + wp.randf(rng, -r, r)
+    sep = wp.vec2(wx - px, wy - py)
+    if wp.length(sep) < params.min_separation:
+        direction = wp.vec2(1.0, 0.0)
+        if wp.length(sep) > 1.0e-6:
+            direction = wp.normalize(sep)
+        wx = px + params.min_separation * direction[0]
+        wy = py + params.min_separation * direction[1]
+
+    place_cube(
+        coord0 + params.white_coord,
+        wx,
+        wy,
+        params.table_z + 0.5 * params.white_size,
+        wp.randf(rng, -params.yaw_range, params.yaw_range),
+        joint_q_out,
+    )
+    place_cube(
+        coord0 + params.purple_coord,
+        px,
+        py,
+        params.table_z + 0.5 * params.purple_size,
+        wp.randf(rng, -params.yaw_range, params.yaw_range),
+        joint_q_out,
+    )
+
+    steps_out[world] = 0
+    return_out[world] = 0.0
+    grasped_out[world] = False
+    lifted_aligned_out[world] = False
+    stacked_out[world] = False
+
+
+@wp.kernel
+def mask_articulations(
+    done_in: wp.array(dtype=wp.bool), articulations_per_world: int, mask_out: wp.array(dtype=wp.bool)
+):
+    """Select the articulations of the worlds being reset, for forward kinematics. Shape (num_articulations,)."""
+    art = wp.tid()
+    mask_out[art] = done_in[art // articulations_per_world]

@@ -1,0 +1,95 @@
+"""The paper's reward (Algorithm 3) as a Warp kernel, one thread per world.
+
+Points (world = robot-base frame, metres): ``a`` white-cube centre, ``b`` purple-cube centre, ``c`` and ``d`` the two
+finger tips, ``e`` the grip-site centre (CPE). ``S_a`` and ``S_b`` are the cube sides, ``z_t`` the table-top height.
+
+- ``r_dis = 1 - tanh(alpha * (D_ac + D_ad + 3 D_ae))``
+- ``lifted = clip((z_a - z_t - S_a/2) / S_b, 0, lift_clip)``, ``r_lif = lifted``
+- ``r_ali = 1 - tanh(gamma * |p_a - p_b - (0, 0, (S_a + S_b)/2)|)`` if ``lifted > 0.5`` else 0; ``r_dis = max(r_dis, r_ali)``
+- ``r_sta = clip(D_ae, 0, 1)`` if ``|xy_a - xy_b| < stack_xy_tol`` and ``|z_a - z_t - S_b - S_a/2| < stack_z_tol`` else 0;
+  ``r_dis = max(r_dis, r_sta)``
+- ``R = w_dis r_dis + w_lif r_lif + w_ali r_ali + w_sta r_sta``
+
+The paper writes the align target as ``z_a - z_b + (S_a + S_b)/2``; the white cube sits on the purple one when
+``z_a = z_b + (S_a + S_b)/2``, so the kernel uses the difference that vanishes there (the authors' code does too).
+"""
+
+import warp as wp
+
+
+@wp.struct
+class RewardParams:
+    """Constants of Algorithm 3 (lengths in m, gains in 1/m)."""
+
+    white_size: float
+    purple_size: float
+    table_z: float
+    alpha: float
+    gamma: float
+    lift_clip: float
+    stack_xy_tol: float
+    stack_z_tol: float
+    w_dis: float
+    w_lif: float
+    w_ali: float
+    w_sta: float
+
+
+@wp.func
+def lift_fraction(p_a: wp.vec3, p: RewardParams) -> float:
+    """Height of the white cube's bottom above the table in purple-cube sides, clipped to [0, lift_clip]."""
+    return wp.clamp((p_a[2] - p.table_z - 0.5 * p.white_size) / p.purple_size, 0.0, p.lift_clip)
+
+
+@wp.func
+def stack_pose_reached(p_a: wp.vec3, p_b: wp.vec3, p: RewardParams) -> bool:
+    """White cube centred over the purple one (xy) at the height of resting on it (z), per Algorithm 3 line 11."""
+    dx = p_a[0] - p_b[0]
+    dy = p_a[1] - p_b[1]
+    z_err = p_a[2] - p.table_z - p.purple_size - 0.5 * p.white_size
+    return wp.sqrt(dx * dx + dy * dy) < p.stack_xy_tol and wp.abs(z_err) < p.stack_z_tol
+
+
+@wp.kernel
+def compute_reward(
+    body_q_in: wp.array(dtype=wp.transform),
+    bodies_per_world: int,
+    white_body: int,
+    purple_body: int,
+    left_tip_body: int,
+    right_tip_body: int,
+    grip_body: int,
+    params: RewardParams,
+    r_dis_out: wp.array(dtype=float),
+    r_lif_out: wp.array(dtype=float),
+    r_ali_out: wp.array(dtype=float),
+    r_sta_out: wp.array(dtype=float),
+    reward_out: wp.array(dtype=float),
+):
+    """Reward terms per world, shapes (N,). Body indices are local to a world."""
+    world = wp.tid()
+    base = world * bodies_per_world
+    p_a = wp.transform_get_translation(body_q_in[base + white_body])
+    p_b = wp.transform_get_translation(body_q_in[base + purple_body])
+    p_c = wp.transform_get_translation(body_q_in[base + left_tip_body])
+    p_d = wp.transform_get_translation(body_q_in[base + right_tip_body])
+    p_e = wp.transform_get_translation(body_q_in[base + grip_body])
+
+    d_ae = wp.length(p_a - p_e)
+    r_dis = 1.0 - wp.tanh(params.alpha * (wp.length(p_a - p_c) + wp.length(p_a - p_d) + 3.0 * d_ae))
+    lifted = lift_fraction(p_a, params)
+    r_ali = float(0.0)
+    if lifted > 0.5:
+        stack_offset = wp.vec3(0.0, 0.0, 0.5 * (params.white_size + params.purple_size))
+        r_ali = 1.0 - wp.tanh(params.gamma * wp.length(p_a - p_b - stack_offset))
+    r_dis = wp.max(r_dis, r_ali)
+    r_sta = float(0.0)
+    if stack_pose_reached(p_a, p_b, params):
+        r_sta = wp.clamp(d_ae, 0.0, 1.0)
+    r_dis = wp.max(r_dis, r_sta)
+
+    r_dis_out[world] = r_dis
+    r_lif_out[world] = lifted
+    r_ali_out[world] = r_ali
+    r_sta_out[world] = r_sta
+    reward_out[world] = params.w_dis * r_dis + params.w_lif * lifted + params.w_ali * r_ali + params.w_sta * r_sta

@@ -1,0 +1,114 @@
+"""Configuration of the pick-and-stack environment."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import warp as wp
+
+from .render import RENDERERS
+from .scene import SceneSpec
+
+MAX_IMAGE_SIZE = 1024
+
+
+@dataclass
+class EnvConfig:
+    """Everything that defines a :class:`monopick.PickPlaceEnv`. Lengths in m, angles in rad, times in s."""
+
+    num_envs: int = 16
+    """Number of parallel sub-environments (Newton worlds)."""
+    device: str | None = None
+    """Warp/torch device: ``"cpu"``, ``"cuda"`` or ``"cuda:K"``; ``None`` picks the first GPU if there is one."""
+    seed: int = 0
+    """Seed of every random draw (resets, joint noise)."""
+    image_size: int = 64
+    """Side of the square eye-in-hand image [px]."""
+    renderer: str = "warp"
+    """Camera back end: ``"warp"`` (ours) or ``"newton"`` (Newton's SensorCamera, the reference)."""
+    fov_deg: float = 75.0
+    """Horizontal field of view of the camera [deg]."""
+    episode_length: int = 300
+    """Time limit in policy steps."""
+    policy_dt: float = 1.0 / 60.0
+    """Duration of one policy step."""
+    physics_substeps: int = 2
+    """Physics steps per policy step."""
+    action_scale: tuple[float, float, float, float, float, float] = (0.1, 0.1, 0.1, 0.5, 0.5, 0.5)
+    """End-effector pose change per policy step at action 1: (m, m, m, rad, rad, rad)."""
+    ik_damping: float = 0.05
+    """Damping of the differential IK (damped least squares)."""
+    joint_noise: float = 0.0
+    """Half-width of the uniform noise added to each arm joint at reset."""
+    cube_xy_range: float = 0.25
+    """Cube centres are drawn within +- this of the table centre along x and y."""
+    cube_yaw_range: float = 0.785
+    """Cube yaws are drawn within +- this."""
+    min_cube_separation: float = 0.1626
+    """Smallest xy distance between the two cube centres at reset."""
+    reward_alpha: float = 10.0
+    """Gain alpha of the distance term r_dis [1/m]."""
+    reward_gamma: float = 10.0
+    """Gain gamma of the align term r_ali [1/m]."""
+    lift_clip: float = 1.0
+    """Upper clip of the lift term (the paper clips at 1; the authors' code at 0.7)."""
+    reward_weights: tuple[float, float, float, float] = (0.1, 1.5, 2.0, 26.0)
+    """Weights (w_dis, w_lif, w_ali, w_sta) of the reward terms (the authors' constants)."""
+    stack_xy_tol: float = 0.02
+    """Stack pose: largest xy error between the cube centres."""
+    stack_z_tol: float = 0.01
+    """Stack pose: largest height error of the white cube."""
+    hold_distance: float = 0.02
+    """The white cube counts as held while its centre is this close to the grip site (and it is off the table)."""
+    lift_min: float = 0.01
+    """... and its bottom is at least this far above the table."""
+    align_z_band: float = 0.05
+    """Lift & align: the held cube's bottom is at most this far above the purple cube's top."""
+    release_distance: float = 0.04
+    """Stacked only once the grip site is at least this far from the white cube's centre (let go)."""
+    max_body_speed: float = 50.0
+    """A body faster than this [m/s] marks its world's physics as blown up (reset, counted)."""
+    scene: SceneSpec = field(default_factory=SceneSpec)
+    """Geometry, materials and drive gains."""
+
+    def resolved_device(self) -> str:
+        """The device string after resolving ``None``."""
+        if self.device is None:
+            return "cuda:0" if wp.get_cuda_device_count() > 0 else "cpu"
+        return self.device
+
+    def validate(self) -> None:
+        """Raise ``TypeError`` / ``ValueError`` naming the first field that cannot work."""
+        for name in ("num_envs", "seed", "image_size", "episode_length", "physics_substeps"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise TypeError(f"EnvConfig.{name} must be an int, got {type(value).__name__} {value!r}")
+        if self.num_envs < 1:
+            raise ValueError(f"EnvConfig.num_envs must be >= 1, got {self.num_envs}")
+        if not 8 <= self.image_size <= MAX_IMAGE_SIZE:
+            raise ValueError(f"EnvConfig.image_size must be in [8, {MAX_IMAGE_SIZE}] px, got {self.image_size}")
+        if self.episode_length < 1:
+            raise ValueError(f"EnvConfig.episode_length must be >= 1, got {self.episode_length}")
+        if self.physics_substeps < 1:
+            raise ValueError(f"EnvConfig.physics_substeps must be >= 1, got {self.physics_substeps}")
+        if not 0.0 < self.fov_deg < 180.0:
+            raise ValueError(f"EnvConfig.fov_deg must be in (0, 180), got {self.fov_deg}")
+        if not self.policy_dt > 0.0:
+            raise ValueError(f"EnvConfig.policy_dt must be > 0, got {self.policy_dt}")
+        if self.renderer not in RENDERERS:
+            raise ValueError(f"EnvConfig.renderer must be one of {RENDERERS}, got {self.renderer!r}")
+        if len(self.action_scale) != 6 or len(self.reward_weights) != 4:
+            raise ValueError("EnvConfig.action_scale needs 6 numbers and reward_weights 4")
+        if 2.0 * self.cube_xy_range * 2**0.5 < self.min_cube_separation:
+            raise ValueError(
+                f"EnvConfig.min_cube_separation {self.min_cube_separation} m cannot be met within "
+                f"cube_xy_range {self.cube_xy_range} m"
+            )
+        device = self.resolved_device()
+        if device != "cpu" and not device.startswith("cuda"):
+            raise ValueError(f"EnvConfig.device must be 'cpu', 'cuda' or 'cuda:K', got {device!r}")
+        if device.startswith("cuda"):
+            count = wp.get_cuda_device_count()
+            ordinal = int(device.split(":")[1]) if ":" in device else 0
+            if ordinal >= count:
+                raise ValueError(f"EnvConfig.device {device!r} is not available: this machine has {count} CUDA device(s)")

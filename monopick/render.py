@@ -1,0 +1,68 @@
+"""Eye-in-hand cameras for the environment: one interface, two back ends.
+
+- ``"warp"`` (default): :class:`monopick.camera.RayCastCamera`, our ray caster specialised for this scene.
+- ``"newton"``: Newton's :class:`newton.sensors.SensorCamera`, kept as the reference.
+
+Both write uint8 (N, 3, H, W) images in place into a buffer the caller owns (a torch tensor seen through
+``wp.from_torch``), looking along the camera frame's -z axis with +y up.
+"""
+
+from __future__ import annotations
+
+import math
+
+import warp as wp
+
+import newton
+from newton.sensors import SensorCamera
+
+RENDERERS = ("warp", "newton")
+
+
+@wp.kernel
+def unpack_rgba(packed_in: wp.array3d(dtype=wp.uint32), rgb_out: wp.array4d(dtype=wp.uint8)):
+    """Packed ``R | G<<8 | B<<16 | A<<24`` (N, H, W) into channel-first uint8 (N, 3, H, W)."""
+    view, row, col = wp.tid()
+    p = packed_in[view, row, col]
+    rgb_out[view, 0, row, col] = wp.uint8(p & wp.uint32(0xFF))
+    rgb_out[view, 1, row, col] = wp.uint8((p >> wp.uint32(8)) & wp.uint32(0xFF))
+    rgb_out[view, 2, row, col] = wp.uint8((p >> wp.uint32(16)) & wp.uint32(0xFF))
+
+
+class NewtonCamera:
+    """Newton's ray-traced SensorCamera behind the environment's camera interface (the reference renderer)."""
+
+    def __init__(self, model: newton.Model, width: int, height: int, fov_deg: float) -> None:
+        self.model = model
+        self.sensor = SensorCamera(model)
+        self.sensor.create_default_light(enable_shadows=False)
+        vertical_fov = 2.0 * math.atan(math.tan(math.radians(fov_deg) / 2.0) * height / width)
+        self.rays = SensorCamera.compute_camera_rays_pinhole(width, height, camera_fov=vertical_fov, device=model.device)
+        self.packed = self.sensor.allocate_image_color(model.world_count, width, height)
+
+    def render(self, state: newton.State, camera_poses: wp.array, rgb_out: wp.array) -> None:
+        """Render every world's view into ``rgb_out`` (N, 3, H, W) uint8; ``camera_poses`` (N,) world transforms."""
+        self.sensor.update(state, camera_poses, self.rays, color_image=self.packed)
+        wp.launch(unpack_rgba, dim=self.packed.shape, inputs=[self.packed], outputs=[rgb_out], device=self.model.device)
+
+
+class WarpCamera:
+    """Our ray caster (:mod:`monopick.camera`) behind the same interface."""
+
+    def __init__(self, model: newton.Model, width: int, height: int, fov_deg: float) -> None:
+        from .camera import RayCastCamera
+
+        self.camera = RayCastCamera(model, width=width, height=height, fov_deg=fov_deg)
+
+    def render(self, state: newton.State, camera_poses: wp.array, rgb_out: wp.array) -> None:
+        """Render every world's view into ``rgb_out`` (N, 3, H, W) uint8; ``camera_poses`` (N,) world transforms."""
+        self.camera.render(state.body_q, camera_poses, rgb_out)
+
+
+def make_camera(name: str, model: newton.Model, width: int, height: int, fov_deg: float) -> NewtonCamera | WarpCamera:
+    """The camera back end called ``name`` (one of :data:`RENDERERS`)."""
+    if name == "newton":
+        return NewtonCamera(model, width, height, fov_deg)
+    if name == "warp":
+        return WarpCamera(model, width, height, fov_deg)
+    raise ValueError(f"unknown renderer {name!r}; choose one of {RENDERERS}")

@@ -1,0 +1,72 @@
+"""The reward kernel equals a float64 numpy transcription of the paper's Algorithm 3."""
+
+import numpy as np
+import warp as wp
+
+from monopick import EnvConfig
+from monopick.kernels.reward import RewardParams, compute_reward
+
+BODIES = 6  # a, b, c, d, e and one unused body per world, to check the world stride
+A, B, C, D, E = range(5)
+
+
+def algorithm3(p, cfg: EnvConfig):
+    """Algorithm 3 in float64; ``p`` is (N, BODIES, 3)."""
+    s_a, s_b, z_t = cfg.scene.white_size, cfg.scene.purple_size, 0.0
+    alpha, gamma = cfg.reward_alpha, cfg.reward_gamma
+    dist = lambda u, v: np.sqrt(((u - v) ** 2).sum(-1))  # noqa: E731
+    a, b, c, d, e = (p[:, i] for i in (A, B, C, D, E))
+    r_dis = 1 - np.tanh(alpha * (dist(a, c) + dist(a, d) + 3 * dist(a, e)))
+    lifted = np.clip((a[:, 2] - z_t - s_a / 2) / s_b, 0, cfg.lift_clip)
+    ali = np.sqrt((a[:, 0] - b[:, 0]) ** 2 + (a[:, 1] - b[:, 1]) ** 2 + (a[:, 2] - b[:, 2] - (s_a + s_b) / 2) ** 2)
+    r_ali = np.where(lifted > 0.5, 1 - np.tanh(gamma * ali), 0.0)
+    r_dis = np.maximum(r_dis, r_ali)
+    xy = np.sqrt((a[:, 0] - b[:, 0]) ** 2 + (a[:, 1] - b[:, 1]) ** 2)
+    on_top = (xy < cfg.stack_xy_tol) & (np.abs(a[:, 2] - z_t - s_b - s_a / 2) < cfg.stack_z_tol)
+    r_sta = np.where(on_top, np.clip(dist(a, e), 0, 1), 0.0)
+    r_dis = np.maximum(r_dis, r_sta)
+    w1, w2, w3, w4 = cfg.reward_weights
+    return r_dis, lifted, r_ali, r_sta, w1 * r_dis + w2 * lifted + w3 * r_ali + w4 * r_sta
+
+
+def random_points(rng, n, cfg):
+    """Worlds spread over every branch: near the cube, lifted, over the purple cube, stacked."""
+    s_a, s_b = cfg.scene.white_size, cfg.scene.purple_size
+    p = rng.uniform(-0.3, 0.3, size=(n, BODIES, 3))
+    kind = np.arange(n) % 4
+    p[kind >= 1, A, 2] = rng.uniform(0.0, 0.2, size=(kind >= 1).sum())
+    stacked = kind == 3
+    p[stacked, A, :2] = p[stacked, B, :2] + rng.uniform(-0.025, 0.025, size=(stacked.sum(), 2))
+    p[stacked, A, 2] = s_b + s_a / 2 + rng.uniform(-0.015, 0.015, size=stacked.sum())
+    near = kind == 1
+    p[near, E] = p[near, A] + rng.normal(0, 0.02, size=(near.sum(), 3))
+    p[near, C] = p[near, A] + rng.normal(0, 0.03, size=(near.sum(), 3))
+    return p
+
+
+def test_reward_kernel_matches_float64_reference(rng):
+    cfg = EnvConfig(lift_clip=0.7 + 0.3 * rng.random(), reward_alpha=5 + 10 * rng.random())
+    n = 512
+    p = random_points(rng, n, cfg)
+    body_q = np.zeros((n, BODIES, 7), dtype=np.float32)
+    body_q[..., :3] = p
+    body_q[..., 6] = 1.0
+    params = RewardParams()
+    params.white_size, params.purple_size, params.table_z = cfg.scene.white_size, cfg.scene.purple_size, 0.0
+    params.alpha, params.gamma, params.lift_clip = cfg.reward_alpha, cfg.reward_gamma, cfg.lift_clip
+    params.stack_xy_tol, params.stack_z_tol = cfg.stack_xy_tol, cfg.stack_z_tol
+    params.w_dis, params.w_lif, params.w_ali, params.w_sta = cfg.reward_weights
+    outputs = [wp.full(n, np.nan, dtype=float, device="cpu") for _ in range(5)]  # poison
+    wp.launch(
+        compute_reward,
+        dim=n,
+        inputs=[wp.array(body_q.reshape(-1, 7), dtype=wp.transform, device="cpu"), BODIES, A, B, C, D, E, params],
+        outputs=outputs,
+        device="cpu",
+    )
+    reference = algorithm3(p.astype(np.float32).astype(np.float64), cfg)
+    names = ("r_dis", "r_lif", "r_ali", "r_sta", "reward")
+    for name, got, want in zip(names, outputs, reference, strict=True):
+        np.testing.assert_allclose(got.numpy(), want, atol=2e-5 * max(1.0, np.abs(want).max()), err_msg=name)
+    # every branch was exercised
+    assert (reference[2] > 0).sum() > 10 and (reference[3] > 0).sum() > 10 and (reference[1] > 0).sum() > 100

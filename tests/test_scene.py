@@ -1,0 +1,46 @@
+"""The robot description feeds Newton and pytorch-kinematics identically."""
+
+import numpy as np
+import pytorch_kinematics as pk
+import torch
+import warp as wp
+
+import newton
+from monopick.scene import ARM_JOINTS, FINGER_JOINTS, build_scene, robot_urdf_path
+
+
+def test_urdf_loads_in_both_with_the_standard_names():
+    model, index = build_scene(1, device="cpu")
+    chain = pk.build_chain_from_urdf(open(robot_urdf_path(), "rb").read())
+    assert chain.get_joint_parameter_names() == list(ARM_JOINTS + FINGER_JOINTS)
+    labels = [label.rsplit("/", 1)[-1] for label in model.body_label]
+    for name in ("base_link", "wrist_3_link", "ee_link", "grip_site", "camera_link", "panda_hand"):
+        assert name in labels
+    assert model.world_count == 1 and index.bodies_per_world == model.body_count
+
+
+def test_pytorch_kinematics_matches_newton_bodies(rng):
+    """Random joint configurations: pk FK of grip site, finger tips and camera equals Newton's body poses (< 1 mm)."""
+    worlds = 8
+    model, index = build_scene(worlds, device="cpu")
+    joint_q = model.joint_q.numpy().reshape(worlds, index.coords_per_world)
+    arm = rng.uniform(-np.pi, np.pi, size=(worlds, 6))
+    fingers = rng.uniform(0.0, 0.04, size=(worlds, 2))
+    joint_q[:, 0:6], joint_q[:, 6:8] = arm, fingers
+    state = model.state()
+    newton.eval_fk(model, wp.array(joint_q.ravel(), dtype=float), model.joint_qd, state)
+    body_q = state.body_q.numpy().reshape(worlds, index.bodies_per_world, 7)
+
+    chain = pk.build_chain_from_urdf(open(robot_urdf_path(), "rb").read()).to(dtype=torch.float64)
+    fk = chain.forward_kinematics(torch.tensor(np.concatenate([arm, fingers], 1)))
+    for name, body in (
+        ("grip_site", index.grip_site),
+        ("panda_leftfinger_tip", index.left_tip),
+        ("panda_rightfinger_tip", index.right_tip),
+        ("camera_link", index.camera),
+    ):
+        pk_pos = fk[name].get_matrix()[:, :3, 3].numpy()
+        np.testing.assert_allclose(body_q[:, body, :3], pk_pos, atol=1e-3, err_msg=name)
+        pk_rot = fk[name].get_matrix()[:, :3, :3].numpy()
+        newton_rot = np.stack([np.array(wp.quat_to_matrix(wp.quat(*q))).reshape(3, 3) for q in body_q[:, body, 3:]])
+        np.testing.assert_allclose(newton_rot, pk_rot, atol=1e-4, err_msg=name)
