@@ -63,14 +63,15 @@ def update_episodes(
     world = wp.tid()
     base = world * bodies_per_world
 
-    healthy = bool(True)
+    healthy = True
     for b in range(bodies_per_world):
         x = body_q_in[base + b]
         v = body_qd_in[base + b]
         p = wp.transform_get_translation(x)
-        if not (wp.isfinite(p) and wp.isfinite(wp.transform_get_rotation(x)) and wp.isfinite(v)):
-            healthy = False
-        elif wp.length(wp.spatial_top(v)) > params.max_body_speed:
+        if (
+            not (wp.isfinite(p) and wp.isfinite(wp.transform_get_rotation(x)) and wp.isfinite(v))
+            or wp.length(wp.spatial_top(v)) > params.max_body_speed
+        ):
             healthy = False
 
     p_a = wp.transform_get_translation(body_q_in[base + white_body])

@@ -5,9 +5,10 @@ finger tips, ``e`` the grip-site centre (CPE). ``S_a`` and ``S_b`` are the cube 
 
 - ``r_dis = 1 - tanh(alpha * (D_ac + D_ad + 3 D_ae))``
 - ``lifted = clip((z_a - z_t - S_a/2) / S_b, 0, lift_clip)``, ``r_lif = lifted``
-- ``r_ali = 1 - tanh(gamma * |p_a - p_b - (0, 0, (S_a + S_b)/2)|)`` if ``lifted > 0.5`` else 0; ``r_dis = max(r_dis, r_ali)``
-- ``r_sta = clip(D_ae, 0, 1)`` if ``|xy_a - xy_b| < stack_xy_tol`` and ``|z_a - z_t - S_b - S_a/2| < stack_z_tol`` else 0;
-  ``r_dis = max(r_dis, r_sta)``
+- ``r_ali = 1 - tanh(gamma * |p_a - p_b - (0, 0, (S_a + S_b)/2)|)`` if ``lifted > 0.5`` else 0;
+  ``r_dis = max(r_dis, r_ali)``
+- ``r_sta = clip(D_ae, 0, 1)`` if ``|xy_a - xy_b| < stack_xy_tol`` and ``|z_a - z_t - S_b - S_a/2| < stack_z_tol``
+  else 0; ``r_dis = max(r_dis, r_sta)``
 - ``R = w_dis r_dis + w_lif r_lif + w_ali r_ali + w_sta r_sta``
 
 The paper writes the align target as ``z_a - z_b + (S_a + S_b)/2``; the white cube sits on the purple one when
@@ -78,12 +79,12 @@ def compute_reward(
     d_ae = wp.length(p_a - p_e)
     r_dis = 1.0 - wp.tanh(params.alpha * (wp.length(p_a - p_c) + wp.length(p_a - p_d) + 3.0 * d_ae))
     lifted = lift_fraction(p_a, params)
-    r_ali = float(0.0)
+    r_ali = 0.0
     if lifted > 0.5:
         stack_offset = wp.vec3(0.0, 0.0, 0.5 * (params.white_size + params.purple_size))
         r_ali = 1.0 - wp.tanh(params.gamma * wp.length(p_a - p_b - stack_offset))
     r_dis = wp.max(r_dis, r_ali)
-    r_sta = float(0.0)
+    r_sta = 0.0
     if stack_pose_reached(p_a, p_b, params):
         r_sta = wp.clamp(d_ae, 0.0, 1.0)
     r_dis = wp.max(r_dis, r_sta)

@@ -47,7 +47,9 @@ def run_demo(args: argparse.Namespace) -> dict:
     obs = env.reset()
     n = env.num_envs
     finished = torch.zeros(n, dtype=torch.bool, device=env.device)
-    counts = {key: torch.zeros(n, dtype=torch.bool, device=env.device) for key in ("grasped", "lifted_aligned", "stacked")}
+    counts = {
+        key: torch.zeros(n, dtype=torch.bool, device=env.device) for key in ("grasped", "lifted_aligned", "stacked")
+    }
     steps = torch.zeros(n, dtype=torch.int32, device=env.device)
     returns = torch.zeros(n, device=env.device)
     save_png(mosaic(obs["rgb"]), out / "mosaic_start.png", scale=args.png_scale)
@@ -116,7 +118,8 @@ def main(argv: list[str] | None = None) -> int:
     else:
         n = summary["episodes"]
         print(f"{summary['policy']} on {n} envs ({summary['device']}, {summary['wall_s']} s):")
-        print(f"  grasp {summary['grasped']}/{n}  lift & align {summary['lifted_aligned']}/{n}  stack {summary['stacked']}/{n}")
+        grasp, align, stack = summary["grasped"], summary["lifted_aligned"], summary["stacked"]
+        print(f"  grasp {grasp}/{n}  lift & align {align}/{n}  stack {stack}/{n}")
         print(f"  mean steps of stacks {summary['mean_steps_of_stacks']}  mean return {summary['mean_return']:.1f}")
         print(f"  physics resets {summary['physics_resets']}  mosaic {summary['mosaic']}")
     return 0

@@ -111,4 +111,6 @@ class EnvConfig:
             count = wp.get_cuda_device_count()
             ordinal = int(device.split(":")[1]) if ":" in device else 0
             if ordinal >= count:
-                raise ValueError(f"EnvConfig.device {device!r} is not available: this machine has {count} CUDA device(s)")
+                raise ValueError(
+                    f"EnvConfig.device {device!r} is not available: this machine has {count} CUDA device(s)"
+                )

@@ -24,11 +24,10 @@ The returned tensors are the environment's own buffers, rewritten by the next ca
 
 from __future__ import annotations
 
+import newton
 import numpy as np
 import torch
 import warp as wp
-
-import newton
 from newton.solvers import SolverMuJoCo
 
 from .config import EnvConfig
@@ -38,9 +37,11 @@ from .kernels.reset import ResetParams, mask_articulations, reset_worlds
 from .kernels.reward import RewardParams, compute_reward
 from .kinematics import GripKinematics, damped_least_squares
 from .render import make_camera
-from .scene import build_scene, default_joint_q
+from .scene import SceneIndex, build_scene, default_joint_q
 
 ACTION_DIM = 7
+ROBOT_DOFS = 8
+"""Arm joints then the two fingers, first in every world's joint coordinates."""
 INFO_KEYS = (
     "grasped",
     "lifted_aligned",
@@ -53,6 +54,36 @@ INFO_KEYS = (
     "episode_return",
     "physics_resets",
 )
+
+
+def reward_params(cfg: EnvConfig) -> RewardParams:
+    """The reward kernel's constants from a config."""
+    spec, p = cfg.scene, RewardParams()
+    p.white_size, p.purple_size, p.table_z = spec.white_size, spec.purple_size, spec.table_center[2]
+    p.alpha, p.gamma, p.lift_clip = cfg.reward_alpha, cfg.reward_gamma, cfg.lift_clip
+    p.stack_xy_tol, p.stack_z_tol = cfg.stack_xy_tol, cfg.stack_z_tol
+    p.w_dis, p.w_lif, p.w_ali, p.w_sta = cfg.reward_weights
+    return p
+
+
+def episode_params(cfg: EnvConfig) -> EpisodeParams:
+    """The episode kernel's thresholds from a config."""
+    p = EpisodeParams()
+    p.hold_distance, p.lift_min, p.align_z_band = cfg.hold_distance, cfg.lift_min, cfg.align_z_band
+    p.release_distance, p.max_body_speed, p.max_steps = cfg.release_distance, cfg.max_body_speed, cfg.episode_length
+    return p
+
+
+def reset_params(cfg: EnvConfig, index: SceneIndex) -> ResetParams:
+    """The reset kernel's distribution and joint layout from a config and the scene's index."""
+    spec, p = cfg.scene, ResetParams()
+    p.table_x, p.table_y, p.table_z = spec.table_center
+    p.xy_range, p.yaw_range, p.min_separation = cfg.cube_xy_range, cfg.cube_yaw_range, cfg.min_cube_separation
+    p.white_size, p.purple_size, p.joint_noise = spec.white_size, spec.purple_size, cfg.joint_noise
+    p.coords_per_world, p.dofs_per_world = index.coords_per_world, index.dofs_per_world
+    p.white_coord, p.purple_coord, p.robot_dofs = index.white_coord, index.purple_coord, ROBOT_DOFS
+    p.seed = cfg.seed
+    return p
 
 
 class PickPlaceEnv:
@@ -165,31 +196,9 @@ class PickPlaceEnv:
         return named
 
     def _init_params(self) -> None:
-        cfg, spec, idx = self.cfg, self.cfg.scene, self.index
-        rp = RewardParams()
-        rp.white_size, rp.purple_size, rp.table_z = spec.white_size, spec.purple_size, spec.table_center[2]
-        rp.alpha, rp.gamma, rp.lift_clip = cfg.reward_alpha, cfg.reward_gamma, cfg.lift_clip
-        rp.stack_xy_tol, rp.stack_z_tol = cfg.stack_xy_tol, cfg.stack_z_tol
-        rp.w_dis, rp.w_lif, rp.w_ali, rp.w_sta = cfg.reward_weights
-        self.reward_params = rp
-
-        ep = EpisodeParams()
-        ep.hold_distance, ep.lift_min, ep.align_z_band = cfg.hold_distance, cfg.lift_min, cfg.align_z_band
-        ep.release_distance, ep.max_body_speed, ep.max_steps = (
-            cfg.release_distance,
-            cfg.max_body_speed,
-            cfg.episode_length,
-        )
-        self.episode_params = ep
-
-        rs = ResetParams()
-        rs.table_x, rs.table_y, rs.table_z = spec.table_center
-        rs.xy_range, rs.yaw_range, rs.min_separation = cfg.cube_xy_range, cfg.cube_yaw_range, cfg.min_cube_separation
-        rs.white_size, rs.purple_size, rs.joint_noise = spec.white_size, spec.purple_size, cfg.joint_noise
-        rs.coords_per_world, rs.dofs_per_world = idx.coords_per_world, idx.dofs_per_world
-        rs.white_coord, rs.purple_coord, rs.robot_dofs = idx.white_coord, idx.purple_coord, 8
-        rs.seed = cfg.seed
-        self.reset_params = rs
+        self.reward_params = reward_params(self.cfg)
+        self.episode_params = episode_params(self.cfg)
+        self.reset_params = reset_params(self.cfg, self.index)
 
     def _simulate(self) -> None:
         for _ in range(self.cfg.physics_substeps):

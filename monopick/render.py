@@ -11,9 +11,8 @@ from __future__ import annotations
 
 import math
 
-import warp as wp
-
 import newton
+import warp as wp
 from newton.sensors import SensorCamera
 
 RENDERERS = ("warp", "newton")
@@ -37,11 +36,15 @@ class NewtonCamera:
         self.sensor = SensorCamera(model)
         self.sensor.create_default_light(enable_shadows=False)
         vertical_fov = 2.0 * math.atan(math.tan(math.radians(fov_deg) / 2.0) * height / width)
-        self.rays = SensorCamera.compute_camera_rays_pinhole(width, height, camera_fov=vertical_fov, device=model.device)
+        self.rays = SensorCamera.compute_camera_rays_pinhole(
+            width, height, camera_fov=vertical_fov, device=model.device
+        )
         self.packed = self.sensor.allocate_image_color(model.world_count, width, height)
 
     def render(self, state: newton.State, camera_poses: wp.array, rgb_out: wp.array) -> None:
         """Render every world's view into ``rgb_out`` (N, 3, H, W) uint8; ``camera_poses`` (N,) world transforms."""
+        # The sensor ray-casts against the model's shape BVH, which follows the bodies only when refitted.
+        self.model.bvh_refit_shapes(state)
         self.sensor.update(state, camera_poses, self.rays, color_image=self.packed)
         wp.launch(unpack_rgba, dim=self.packed.shape, inputs=[self.packed], outputs=[rgb_out], device=self.model.device)
 

@@ -18,10 +18,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from importlib import resources
 
+import newton
 import numpy as np
 import warp as wp
-
-import newton
 from newton.solvers import SolverMuJoCo
 
 ROBOT_URDF = "ur10_franka_hand.urdf"

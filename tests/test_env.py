@@ -26,6 +26,7 @@ def test_observation_and_step_contract(env):
     assert obs["cpe"].dtype == torch.float32 and obs["cpe"].shape == (2, 3)
     assert obs["state"].dtype == torch.float32 and obs["state"].shape == (2, env.state_dim)
     assert obs["rgb"].float().std() > 5  # the camera sees a scene, not a flat colour
+    assert not torch.equal(obs["rgb"][0], obs["rgb"][1])  # each view shows its own world's cubes
     torch.testing.assert_close(obs["cpe"], obs["state"][:, 14:17], atol=1e-3, rtol=0)
     obs, reward, terminated, truncated, info = env.step(torch.zeros(2, 7))
     assert reward.shape == (2,) and reward.dtype == torch.float32
@@ -69,7 +70,7 @@ def test_same_seed_gives_same_observations():
 def test_time_limit_truncates_and_resets():
     env = make_env(episode_length=3)
     first = env.reset()["state"].clone()
-    for step in range(3):
+    for _ in range(3):
         obs, _, terminated, truncated, info = env.step(torch.zeros(2, 7))
     assert truncated.all() and not terminated.any()
     assert (info["episode_steps"] == 3).all()

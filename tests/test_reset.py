@@ -2,20 +2,16 @@
 
 import numpy as np
 import warp as wp
+from monopick.kernels.reset import reset_worlds
 
 from monopick import EnvConfig
-from monopick.kernels.reset import ResetParams, reset_worlds
+from monopick.env import reset_params
 from monopick.scene import build_scene, default_joint_q
 
 
 def run_resets(n, seed, rounds, cfg, index, done=None):
-    params = ResetParams()
-    spec = cfg.scene
-    params.table_x, params.table_y, params.table_z = spec.table_center
-    params.xy_range, params.yaw_range, params.min_separation = cfg.cube_xy_range, cfg.cube_yaw_range, cfg.min_cube_separation
-    params.white_size, params.purple_size, params.joint_noise = spec.white_size, spec.purple_size, cfg.joint_noise
-    params.coords_per_world, params.dofs_per_world = index.coords_per_world, index.dofs_per_world
-    params.white_coord, params.purple_coord, params.robot_dofs, params.seed = index.white_coord, index.purple_coord, 8, seed
+    params = reset_params(cfg, index)
+    params.seed = seed
     done = wp.array(np.ones(n, bool) if done is None else done, dtype=wp.bool, device="cpu")
     count = wp.zeros(n, dtype=wp.int32, device="cpu")
     q = wp.full(n * index.coords_per_world, np.nan, dtype=float, device="cpu")
@@ -23,10 +19,16 @@ def run_resets(n, seed, rounds, cfg, index, done=None):
     target = wp.full(n * index.coords_per_world, np.nan, dtype=float, device="cpu")
     target_qd = wp.full(n * index.dofs_per_world, np.nan, dtype=float, device="cpu")
     flags = [wp.zeros(n, dtype=t, device="cpu") for t in (wp.int32, float, wp.bool, wp.bool, wp.bool)]
-    default_q = wp.array(default_joint_q(spec), dtype=float, device="cpu")
+    default_q = wp.array(default_joint_q(cfg.scene), dtype=float, device="cpu")
     samples = []
     for _ in range(rounds):
-        wp.launch(reset_worlds, dim=n, inputs=[done, default_q, params], outputs=[count, q, qd, target, target_qd, *flags], device="cpu")
+        wp.launch(
+            reset_worlds,
+            dim=n,
+            inputs=[done, default_q, params],
+            outputs=[count, q, qd, target, target_qd, *flags],
+            device="cpu",
+        )
         samples.append(q.numpy().reshape(n, index.coords_per_world).copy())
     return np.stack(samples), qd.numpy(), count.numpy()
 

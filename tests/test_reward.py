@@ -2,9 +2,10 @@
 
 import numpy as np
 import warp as wp
+from monopick.kernels.reward import compute_reward
 
 from monopick import EnvConfig
-from monopick.kernels.reward import RewardParams, compute_reward
+from monopick.env import reward_params
 
 BODIES = 6  # a, b, c, d, e and one unused body per world, to check the world stride
 A, B, C, D, E = range(5)
@@ -12,7 +13,7 @@ A, B, C, D, E = range(5)
 
 def algorithm3(p, cfg: EnvConfig):
     """Algorithm 3 in float64; ``p`` is (N, BODIES, 3)."""
-    s_a, s_b, z_t = cfg.scene.white_size, cfg.scene.purple_size, 0.0
+    s_a, s_b, z_t = cfg.scene.white_size, cfg.scene.purple_size, cfg.scene.table_center[2]
     alpha, gamma = cfg.reward_alpha, cfg.reward_gamma
     dist = lambda u, v: np.sqrt(((u - v) ** 2).sum(-1))  # noqa: E731
     a, b, c, d, e = (p[:, i] for i in (A, B, C, D, E))
@@ -51,11 +52,7 @@ def test_reward_kernel_matches_float64_reference(rng):
     body_q = np.zeros((n, BODIES, 7), dtype=np.float32)
     body_q[..., :3] = p
     body_q[..., 6] = 1.0
-    params = RewardParams()
-    params.white_size, params.purple_size, params.table_z = cfg.scene.white_size, cfg.scene.purple_size, 0.0
-    params.alpha, params.gamma, params.lift_clip = cfg.reward_alpha, cfg.reward_gamma, cfg.lift_clip
-    params.stack_xy_tol, params.stack_z_tol = cfg.stack_xy_tol, cfg.stack_z_tol
-    params.w_dis, params.w_lif, params.w_ali, params.w_sta = cfg.reward_weights
+    params = reward_params(cfg)
     outputs = [wp.full(n, np.nan, dtype=float, device="cpu") for _ in range(5)]  # poison
     wp.launch(
         compute_reward,

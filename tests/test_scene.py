@@ -1,17 +1,19 @@
 """The robot description feeds Newton and pytorch-kinematics identically."""
 
+from pathlib import Path
+
+import newton
 import numpy as np
 import pytorch_kinematics as pk
 import torch
 import warp as wp
 
-import newton
 from monopick.scene import ARM_JOINTS, FINGER_JOINTS, build_scene, robot_urdf_path
 
 
 def test_urdf_loads_in_both_with_the_standard_names():
     model, index = build_scene(1, device="cpu")
-    chain = pk.build_chain_from_urdf(open(robot_urdf_path(), "rb").read())
+    chain = pk.build_chain_from_urdf(Path(robot_urdf_path()).read_bytes())
     assert chain.get_joint_parameter_names() == list(ARM_JOINTS + FINGER_JOINTS)
     labels = [label.rsplit("/", 1)[-1] for label in model.body_label]
     for name in ("base_link", "wrist_3_link", "ee_link", "grip_site", "camera_link", "panda_hand"):
@@ -31,7 +33,7 @@ def test_pytorch_kinematics_matches_newton_bodies(rng):
     newton.eval_fk(model, wp.array(joint_q.ravel(), dtype=float), model.joint_qd, state)
     body_q = state.body_q.numpy().reshape(worlds, index.bodies_per_world, 7)
 
-    chain = pk.build_chain_from_urdf(open(robot_urdf_path(), "rb").read()).to(dtype=torch.float64)
+    chain = pk.build_chain_from_urdf(Path(robot_urdf_path()).read_bytes()).to(dtype=torch.float64)
     fk = chain.forward_kinematics(torch.tensor(np.concatenate([arm, fingers], 1)))
     for name, body in (
         ("grip_site", index.grip_site),
