@@ -63,7 +63,7 @@ def update_episodes(
     world = wp.tid()
     base = world * bodies_per_world
 
-    healthy = True
+    healthy = bool(True)
     for b in range(bodies_per_world):
         x = body_q_in[base + b]
         v = body_qd_in[base + b]

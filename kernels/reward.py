@@ -79,12 +79,12 @@ def compute_reward(
     d_ae = wp.length(p_a - p_e)
     r_dis = 1.0 - wp.tanh(params.alpha * (wp.length(p_a - p_c) + wp.length(p_a - p_d) + 3.0 * d_ae))
     lifted = lift_fraction(p_a, params)
-    r_ali = 0.0
+    r_ali = float(0.0)
     if lifted > 0.5:
         stack_offset = wp.vec3(0.0, 0.0, 0.5 * (params.white_size + params.purple_size))
         r_ali = 1.0 - wp.tanh(params.gamma * wp.length(p_a - p_b - stack_offset))
     r_dis = wp.max(r_dis, r_ali)
-    r_sta = 0.0
+    r_sta = float(0.0)
     if stack_pose_reached(p_a, p_b, params):
         r_sta = wp.clamp(d_ae, 0.0, 1.0)
     r_dis = wp.max(r_dis, r_sta)

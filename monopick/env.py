@@ -56,6 +56,23 @@ INFO_KEYS = (
 )
 
 
+def make_solver(model: newton.Model, use_mujoco_cpu: bool = False) -> SolverMuJoCo:
+    """Newton's MuJoCo solver as this scene needs it: elliptic friction cones with a high impedance ratio hold a
+    grasp without slip; contact and constraint budgets per world fit two cubes, two fingers and the table."""
+    return SolverMuJoCo(
+        model,
+        use_mujoco_cpu=use_mujoco_cpu,
+        solver="newton",
+        integrator="implicitfast",
+        cone="elliptic",
+        impratio=10.0,
+        iterations=20,
+        ls_iterations=10,
+        nconmax=64,
+        njmax=256,
+    )
+
+
 def reward_params(cfg: EnvConfig) -> RewardParams:
     """The reward kernel's constants from a config."""
     spec, p = cfg.scene, RewardParams()
@@ -116,17 +133,7 @@ class PickPlaceEnv:
 
     def _init_physics(self) -> None:
         n = self.num_envs
-        self.solver = SolverMuJoCo(
-            self.model,
-            solver="newton",
-            integrator="implicitfast",
-            cone="elliptic",
-            impratio=10.0,
-            iterations=20,
-            ls_iterations=10,
-            nconmax=64,
-            njmax=256,
-        )
+        self.solver = make_solver(self.model)
         self.state = self.model.state()
         self.control = self.model.control()
         self.substep_dt = self.cfg.policy_dt / self.cfg.physics_substeps
@@ -176,6 +183,7 @@ class PickPlaceEnv:
         self._articulation_mask = wp.zeros(self.model.articulation_count, dtype=wp.bool)
         self._default_robot_q = wp.array(default_joint_q(self.cfg.scene), dtype=float)
         self._jacobian = zeros(n, 6, 6)
+        self.action_scale = torch.tensor(self.cfg.action_scale, device=dev)
         self._wp = {name: wp.from_torch(t) for name, t in self._torch_buffers().items()}
 
     def _torch_buffers(self) -> dict[str, torch.Tensor]:
@@ -259,8 +267,7 @@ class PickPlaceEnv:
 
     def _apply_actions(self, actions: torch.Tensor) -> None:
         actions = actions.clamp(-1.0, 1.0)
-        scale = torch.tensor(self.cfg.action_scale, device=self.device)
-        arm_step = damped_least_squares(self._jacobian, actions[:, :6] * scale, self.cfg.ik_damping)
+        arm_step = damped_least_squares(self._jacobian, actions[:, :6] * self.action_scale, self.cfg.ik_damping)
         arm_step = torch.maximum(torch.minimum(arm_step, self.arm_step_limit), -self.arm_step_limit)
         self.joint_target[:, 0:6] = self.joint_q[:, 0:6] + arm_step
         self.joint_target_velocity[:, 0:6] = arm_step / self.cfg.policy_dt

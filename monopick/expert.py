@@ -48,11 +48,11 @@ class ExpertConfig:
     """Yaw error that ends the approach."""
     gain: float = 0.3
     """Fraction of the remaining error asked for per step."""
-    max_speed: float = 0.008
-    """Largest grip-site move per step (0.48 m/s at 60 Hz)."""
-    slow_speed: float = 0.003
+    max_speed: float = 0.025
+    """Largest grip-site move per step (1.5 m/s at 60 Hz)."""
+    slow_speed: float = 0.005
     """Largest move per step when descending onto a cube."""
-    grasp_steps: int = 15
+    grasp_steps: int = 10
     release_steps: int = 10
 
 
@@ -84,8 +84,8 @@ class ScriptedExpert:
         self.grip_yaw = torch.zeros(n, device=dev)
         spec = env.cfg.scene
         self.stack_height = 0.5 * (spec.white_size + spec.purple_size)
-        scale = torch.tensor(env.cfg.action_scale, device=dev)
-        self.pos_scale, self.rot_scale = scale[:3], scale[3:]
+        self.pos_scale, self.rot_scale = env.action_scale[:3], env.action_scale[3:]
+        self.up = torch.tensor((0.0, 0.0, 1.0), device=dev)
 
     def __call__(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
         state = obs["state"]
@@ -104,7 +104,7 @@ class ScriptedExpert:
         nearest = cube_yaw + quarter * torch.round((current_yaw - cube_yaw) / quarter)
         self.grip_yaw = torch.where(self.phase <= DESCEND, nearest, self.grip_yaw)
 
-        up = torch.tensor((0.0, 0.0, 1.0), device=state.device)
+        up = self.up
         above_purple = purple + up * (self.stack_height + cfg.place_gap)
         targets = torch.stack(
             (
