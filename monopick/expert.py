@@ -10,10 +10,11 @@ APPROACH ``approach_height`` above the white cube, fingers across it,   within `
          gripper open
 DESCEND  the white cube's centre                                        within ``tolerance``
 GRASP    stay, gripper closing                                          after ``grasp_steps``
-CARRY    ``carry_clearance`` above stacking height over the purple cube within ``tolerance`` (xy)
-PLACE    stacking height over the purple cube (+ ``place_gap``)        within ``tolerance``
+LIFT     straight up to ``carry_clearance`` above the stacking height   within ``tolerance`` (height)
+CARRY    the white cube ``carry_clearance`` above its stacking pose     within ``tolerance`` (xy)
+PLACE    the white cube at its stacking pose (+ ``place_gap``)          within ``tolerance``
 RELEASE  stay, gripper opening                                          after ``release_steps``
-RETREAT  ``approach_height`` straight up                                never
+RETREAT  ``approach_height`` above the white cube                       never
 ======== ============================================================== ======================================
 """
 
@@ -28,8 +29,8 @@ from .env import PickPlaceEnv
 from .kernels.observe import STATE_SLICES
 from .kinematics import quat_to_matrix, rotation_error
 
-APPROACH, DESCEND, GRASP, CARRY, PLACE, RELEASE, RETREAT = range(7)
-PHASE_NAMES = ("approach", "descend", "grasp", "carry", "place", "release", "retreat")
+APPROACH, DESCEND, GRASP, LIFT, CARRY, PLACE, RELEASE, RETREAT = range(8)
+PHASE_NAMES = ("approach", "descend", "grasp", "lift", "carry", "place", "release", "retreat")
 
 
 @dataclass
@@ -50,6 +51,10 @@ class ExpertConfig:
     """Fraction of the remaining error asked for per step."""
     max_speed: float = 0.025
     """Largest grip-site move per step (1.5 m/s at 60 Hz)."""
+    carry_speed: float = 0.015
+    """Largest move per step while carrying the cube sideways."""
+    max_in_hand_offset: float = 0.02
+    """Largest correction for the held cube sitting off the grip centre."""
     slow_speed: float = 0.005
     """Largest move per step when descending onto a cube."""
     grasp_steps: int = 10
@@ -105,16 +110,25 @@ class ScriptedExpert:
         self.grip_yaw = torch.where(self.phase <= DESCEND, nearest, self.grip_yaw)
 
         up = self.up
-        above_purple = purple + up * (self.stack_height + cfg.place_gap)
+        # Lift, carry and place aim the held cube, not the grip site, so a cube that sits off-centre in the hand
+        # still lands; the correction is bounded so a dropped cube cannot send the arm after it.
+        in_hand = grip - white
+        in_hand = in_hand * torch.clamp(
+            cfg.max_in_hand_offset / in_hand.norm(dim=1, keepdim=True).clamp_min(1e-9), max=1.0
+        )
+        stack_pose = purple + up * (self.stack_height + cfg.place_gap) + in_hand
+        carry_pose = stack_pose + up * cfg.carry_clearance
+        lift_pose = torch.cat((grip[:, :2], carry_pose[:, 2:]), 1)
         targets = torch.stack(
             (
                 white + up * cfg.approach_height,  # APPROACH
                 white,  # DESCEND
                 grip,  # GRASP
-                above_purple + up * cfg.carry_clearance,  # CARRY
-                above_purple,  # PLACE
+                lift_pose,  # LIFT
+                carry_pose,  # CARRY
+                stack_pose,  # PLACE
                 grip,  # RELEASE
-                grip + up * cfg.approach_height,  # RETREAT
+                white + up * cfg.approach_height,  # RETREAT
             ),
             1,
         )
@@ -129,6 +143,7 @@ class ScriptedExpert:
         advance |= (self.phase == APPROACH) & (distance < cfg.tolerance) & (rot_error.norm(dim=1) < cfg.yaw_tolerance)
         advance |= (self.phase == DESCEND) & (distance < cfg.tolerance)
         advance |= (self.phase == GRASP) & (phase_steps >= cfg.grasp_steps)
+        advance |= (self.phase == LIFT) & (error[:, 2].abs() < cfg.tolerance)
         advance |= (self.phase == CARRY) & (xy_distance < cfg.tolerance)
         advance |= (self.phase == PLACE) & (distance < cfg.tolerance)
         advance |= (self.phase == RELEASE) & (phase_steps >= cfg.release_steps)
@@ -137,12 +152,13 @@ class ScriptedExpert:
         self.phase_steps = torch.where(advance, 0, phase_steps)
 
         slow = (self.phase == DESCEND) | (self.phase == PLACE)
-        speed = torch.where(slow, cfg.slow_speed, cfg.max_speed).unsqueeze(1)
+        speed = torch.where(self.phase == CARRY, cfg.carry_speed, cfg.max_speed)
+        speed = torch.where(slow, cfg.slow_speed, speed).unsqueeze(1)
         step = error * cfg.gain
         step = step * torch.clamp(speed / step.norm(dim=1, keepdim=True).clamp_min(1e-9), max=1.0)
         actions = torch.empty(state.shape[0], 7, device=state.device)
         actions[:, :3] = step / self.pos_scale
         actions[:, 3:6] = (rot_error * cfg.gain * 2.0 / self.rot_scale).clamp(-0.2, 0.2)
-        closed = (self.phase == GRASP) | (self.phase == CARRY) | (self.phase == PLACE)
+        closed = (self.phase >= GRASP) & (self.phase <= PLACE)
         actions[:, 6] = torch.where(closed, -1.0, 1.0)
         return actions.clamp(-1.0, 1.0)
