@@ -1,0 +1,52 @@
+"""The control kernel equals float64 damped least squares on random Jacobians and actions."""
+
+import numpy as np
+import warp as wp
+
+from monopick import EnvConfig
+from monopick.env import control_params
+from monopick.kernels.control import actions_to_targets
+from monopick.scene import build_scene
+
+
+def test_dls_targets_match_float64_reference(rng):
+    cfg = EnvConfig(ik_damping=0.02 + 0.1 * rng.random())
+    _, index = build_scene(1, cfg.scene, device="cpu")
+    n = 256
+    step_limit = rng.uniform(0.01, 0.05, size=6)
+    params = control_params(cfg, index, step_limit)
+    jac = rng.normal(size=(n, 6, 6)) * rng.uniform(0.05, 1.0, size=(n, 1, 1))
+    actions = rng.uniform(-1.3, 1.3, size=(n, 7))  # some outside [-1, 1]: the kernel clips
+    joint_q = rng.normal(size=n * index.coords_per_world)
+    target_q = wp.full(n * index.coords_per_world, np.nan, dtype=float, device="cpu")  # poison
+    target_qd = wp.full(n * index.dofs_per_world, np.nan, dtype=float, device="cpu")
+    wp.launch(
+        actions_to_targets,
+        dim=n,
+        inputs=[
+            wp.array(actions, dtype=float, device="cpu"),
+            wp.array(jac, dtype=float, device="cpu"),
+            wp.array(joint_q, dtype=float, device="cpu"),
+            params,
+        ],
+        outputs=[target_q, target_qd],
+        device="cpu",
+    )
+    j64 = jac.astype(np.float32).astype(np.float64)
+    twist = np.clip(actions[:, :6].astype(np.float32), -1, 1) * np.asarray(cfg.action_scale)
+    lam2 = cfg.ik_damping**2
+    dq = np.einsum(
+        "nji,nj->ni", j64, np.linalg.solve(j64 @ j64.transpose(0, 2, 1) + lam2 * np.eye(6), twist[..., None])[..., 0]
+    )
+    dq = np.clip(dq, -step_limit, step_limit)
+    q = joint_q.astype(np.float32).reshape(n, -1)
+    got_q = target_q.numpy().reshape(n, -1)
+    got_qd = target_qd.numpy().reshape(n, -1)
+    np.testing.assert_allclose(got_q[:, :6], q[:, :6] + dq, atol=2e-5)
+    np.testing.assert_allclose(got_qd[:, :6], dq / cfg.policy_dt, atol=2e-3, rtol=1e-4)
+    opening = np.where(actions[:, 6] >= 0, cfg.scene.finger_open, 0.0)
+    np.testing.assert_allclose(got_q[:, 6], opening)
+    np.testing.assert_allclose(got_q[:, 7], opening)
+    assert (np.abs(dq) >= step_limit - 1e-9).any() and (np.abs(dq) < step_limit).any()  # both regimes seen
+    # other coordinates are not written
+    assert np.isnan(got_q[:, 8:]).all() and np.isnan(got_qd[:, 6:]).all()
