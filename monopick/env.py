@@ -11,8 +11,8 @@ Contract (N = ``num_envs``, H = W = ``image_size``, K = :data:`STATE_DIM`; every
 Actions: ``actions[:, :3]`` move the grip site by ``action_scale[:3]`` metres per step along the base axes,
 ``actions[:, 3:6]`` turn it by ``action_scale[3:]`` radians about them (axis-angle), ``actions[:, 6] >= 0`` opens the
 gripper and ``< 0`` closes it. Values outside [-1, 1] are clipped. Damped-least-squares IK on pytorch-kinematics
-Jacobians turns the pose change into arm joint targets (each joint's step capped by its velocity limit), which
-MuJoCo-Warp's position drives follow for ``physics_substeps`` steps.
+Jacobians (:mod:`monopick.kernels.control`) turns the pose change into arm joint position and velocity targets
+(each joint's step capped by its velocity limit), which MuJoCo-Warp's drives follow for ``physics_substeps`` steps.
 
 Automatic resets: a world whose episode ends (``terminated``: stacked; ``truncated``: time limit or blown-up physics)
 is reset inside :meth:`PickPlaceEnv.step`. For such a world the returned ``obs`` is the first observation of its
@@ -24,6 +24,8 @@ The returned tensors are the environment's own buffers, rewritten by the next ca
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import newton
 import numpy as np
 import torch
@@ -31,11 +33,12 @@ import warp as wp
 from newton.solvers import SolverMuJoCo
 
 from .config import EnvConfig
+from .kernels.control import ControlParams, actions_to_targets, vec6
 from .kernels.episode import EpisodeParams, update_episodes
 from .kernels.observe import STATE_DIM, gather_observations
 from .kernels.reset import ResetParams, mask_articulations, reset_worlds
 from .kernels.reward import RewardParams, compute_reward
-from .kinematics import GripKinematics, damped_least_squares
+from .kinematics import GripKinematics
 from .render import make_camera
 from .scene import SceneIndex, build_scene, default_joint_q
 
@@ -71,6 +74,15 @@ def make_solver(model: newton.Model, use_mujoco_cpu: bool = False) -> SolverMuJo
         nconmax=64,
         njmax=256,
     )
+
+
+def control_params(cfg: EnvConfig, index: SceneIndex, arm_step_limit: Sequence[float]) -> ControlParams:
+    """The control kernel's scaling and limits; ``arm_step_limit`` is each arm joint's largest step [rad]."""
+    p = ControlParams()
+    p.action_scale, p.step_limit = vec6(*cfg.action_scale), vec6(*arm_step_limit)
+    p.damping, p.policy_dt, p.finger_open = cfg.ik_damping, cfg.policy_dt, cfg.scene.finger_open
+    p.coords_per_world, p.dofs_per_world = index.coords_per_world, index.dofs_per_world
+    return p
 
 
 def reward_params(cfg: EnvConfig) -> RewardParams:
@@ -145,8 +157,7 @@ class PickPlaceEnv:
         self.joint_qd = wp.to_torch(self.state.joint_qd).view(n, idx.dofs_per_world)
         self.joint_target = wp.to_torch(self.control.joint_target_q).view(n, idx.coords_per_world)
         self.joint_target_velocity = wp.to_torch(self.control.joint_target_qd).view(n, idx.dofs_per_world)
-        velocity_limit = self.model.joint_velocity_limit.numpy()[: idx.dofs_per_world][:6]
-        self.arm_step_limit = torch.tensor(velocity_limit * self.cfg.policy_dt, device=self.device)
+        self.arm_step_limit = self.model.joint_velocity_limit.numpy()[:6] * self.cfg.policy_dt
         self.articulations_per_world = self.model.articulation_count // n
 
     def _init_buffers(self) -> None:
@@ -200,6 +211,7 @@ class PickPlaceEnv:
             lifted_aligned=self._lifted_aligned,
             stacked=self._stacked,
             episode_count=self._episode_count,
+            jacobian=self._jacobian,
         )
         return named
 
@@ -207,6 +219,7 @@ class PickPlaceEnv:
         self.reward_params = reward_params(self.cfg)
         self.episode_params = episode_params(self.cfg)
         self.reset_params = reset_params(self.cfg, self.index)
+        self.control_params = control_params(self.cfg, self.index, self.arm_step_limit)
 
     def _simulate(self) -> None:
         for _ in range(self.cfg.physics_substeps):
@@ -266,13 +279,12 @@ class PickPlaceEnv:
             raise ValueError(f"actions contain NaN or inf (envs {bad[:10]}{'...' if len(bad) > 10 else ''})")
 
     def _apply_actions(self, actions: torch.Tensor) -> None:
-        actions = actions.clamp(-1.0, 1.0)
-        arm_step = damped_least_squares(self._jacobian, actions[:, :6] * self.action_scale, self.cfg.ik_damping)
-        arm_step = torch.maximum(torch.minimum(arm_step, self.arm_step_limit), -self.arm_step_limit)
-        self.joint_target[:, 0:6] = self.joint_q[:, 0:6] + arm_step
-        self.joint_target_velocity[:, 0:6] = arm_step / self.cfg.policy_dt
-        opening = torch.where(actions[:, 6:7] >= 0.0, self.cfg.scene.finger_open, 0.0)
-        self.joint_target[:, 6:8] = opening
+        wp.launch(
+            actions_to_targets,
+            dim=self.num_envs,
+            inputs=[wp.from_torch(actions.contiguous()), self._wp["jacobian"], self.state.joint_q, self.control_params],
+            outputs=[self.control.joint_target_q, self.control.joint_target_qd],
+        )
 
     def _evaluate(self) -> None:
         idx, b = self.index, self._wp
@@ -352,8 +364,9 @@ class PickPlaceEnv:
 
     def _observe(self) -> None:
         idx = self.index
-        position, _, self._jacobian = self.kinematics.pose_and_jacobian(self.joint_q[:, 0:6])
+        position, _, jacobian = self.kinematics.pose_and_jacobian(self.joint_q[:, 0:6])
         self.obs["cpe"].copy_(position)
+        self._jacobian.copy_(jacobian)
         wp.launch(
             gather_observations,
             dim=self.num_envs,

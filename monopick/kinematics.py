@@ -1,5 +1,4 @@
-"""Grip-site kinematics of the arm with pytorch-kinematics, batched on the env's device, and the differential IK
-that turns end-effector pose deltas into joint targets.
+"""Grip-site kinematics of the arm with pytorch-kinematics, batched on the env's device, and rotation helpers.
 
 Frames: everything is in the robot-base frame (``base_link``), which is also the simulation's world frame.
 """
@@ -36,23 +35,6 @@ class GripKinematics:
         """
         jac, pose = self.chain.jacobian(arm_q, ret_eef_pose=True)
         return pose[:, :3, 3], pose[:, :3, :3], jac
-
-
-def damped_least_squares(jacobian: torch.Tensor, twist: torch.Tensor, damping: float) -> torch.Tensor:
-    """Joint step ``dq = J^T (J J^T + damping^2 I)^-1 twist``.
-
-    Args:
-        jacobian: (N, 6, D).
-        twist: (N, 6) desired pose change (m, rad), linear first.
-        damping: DLS damping; larger trades accuracy for smoothness near singularities.
-
-    Returns:
-        (N, D) joint step.
-    """
-    jjt = jacobian @ jacobian.transpose(1, 2)
-    eye = torch.eye(jjt.shape[-1], device=jjt.device, dtype=jjt.dtype)
-    y = torch.linalg.solve(jjt + (damping * damping) * eye, twist.unsqueeze(-1))
-    return (jacobian.transpose(1, 2) @ y).squeeze(-1)
 
 
 def quat_to_matrix(quat_xyzw: torch.Tensor) -> torch.Tensor:
