@@ -1,5 +1,7 @@
 """Shared fixtures: everything runs on Warp's CPU device with small sizes."""
 
+import os
+
 import numpy as np
 import pytest
 import warp as wp
@@ -8,6 +10,8 @@ wp.config.quiet = True
 
 
 @pytest.fixture
-def rng(request) -> np.random.Generator:
-    """A fresh generator per test, seeded from the test's name so failures replay."""
-    return np.random.default_rng(abs(hash(request.node.nodeid)) % (2**32))
+def rng() -> np.random.Generator:
+    """Fresh random draws for every test run; the seed is printed (shown on failure) and MONOPICK_TEST_SEED replays it."""
+    seed = int(os.environ.get("MONOPICK_TEST_SEED", np.random.SeedSequence().entropy % 2**32))
+    print(f"rng seed {seed} (replay with MONOPICK_TEST_SEED={seed})")
+    return np.random.default_rng(seed)
