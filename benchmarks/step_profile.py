@@ -12,44 +12,18 @@ from __future__ import annotations
 import argparse
 
 import torch
-from monopick.kernels.observe import gather_observations
+import warp as wp
 
 from benchmarks.common import median_seconds, report
 from monopick import EnvConfig, PickPlaceEnv
 
 
 def stages(env: PickPlaceEnv, actions: torch.Tensor) -> dict:
-    idx = env.index
-
     def physics() -> None:
         if env._graph is not None:
-            import warp as wp
-
             wp.capture_launch(env._graph)
         else:
             env._simulate()
-
-    def gather() -> None:
-        import warp as wp
-
-        wp.launch(
-            gather_observations,
-            dim=env.num_envs,
-            inputs=[
-                env.state.body_q,
-                env.state.joint_q,
-                idx.bodies_per_world,
-                idx.coords_per_world,
-                idx.white,
-                idx.purple,
-                idx.grip_site,
-                idx.camera,
-                idx.finger_coords[0],
-                idx.finger_coords[1],
-            ],
-            outputs=[env._wp["obs_state"], env._camera_poses],
-            device=env.wp_device,
-        )
 
     return {
         "check": lambda: env._check_actions(actions),
@@ -58,7 +32,7 @@ def stages(env: PickPlaceEnv, actions: torch.Tensor) -> dict:
         "evaluate": env._evaluate,
         "reset": env._reset_done_worlds,
         "kinematics": lambda: env.kinematics.pose_and_jacobian(env.joint_q[:, 0:6]),
-        "gather": gather,
+        "gather": lambda: env._gather(env._wp["obs_state"]),
         "render": lambda: env.camera.render(env.state, env._camera_poses, env._wp["obs_rgb"]),
         "step": lambda: env.step(actions),
     }

@@ -56,6 +56,7 @@ INFO_KEYS = (
     "episode_steps",
     "episode_return",
     "physics_resets",
+    "final_state",
 )
 
 
@@ -182,6 +183,7 @@ class PickPlaceEnv:
             "episode_steps": zeros(n, dtype=torch.int32),
             "episode_return": zeros(n),
             "physics_resets": zeros(n, dtype=torch.int32),
+            "final_state": zeros(n, STATE_DIM),
         }
         # Persistent per-episode counters and flags (the info entries are per-step reports of these).
         self._steps = zeros(n, dtype=torch.int32)
@@ -258,6 +260,7 @@ class PickPlaceEnv:
             else:
                 self._simulate()
             self._evaluate()
+            self._gather(self._wp["info_final_state"])
             self._reset_done_worlds()
             self._observe()
         return self.obs, self.reward, self.terminated, self.truncated, self.info
@@ -362,11 +365,8 @@ class PickPlaceEnv:
         )
         newton.eval_fk(self.model, self.state.joint_q, self.state.joint_qd, self.state, mask=self._articulation_mask)
 
-    def _observe(self) -> None:
+    def _gather(self, state_out: wp.array) -> None:
         idx = self.index
-        position, _, jacobian = self.kinematics.pose_and_jacobian(self.joint_q[:, 0:6])
-        self.obs["cpe"].copy_(position)
-        self._jacobian.copy_(jacobian)
         wp.launch(
             gather_observations,
             dim=self.num_envs,
@@ -382,8 +382,14 @@ class PickPlaceEnv:
                 idx.finger_coords[0],
                 idx.finger_coords[1],
             ],
-            outputs=[self._wp["obs_state"], self._camera_poses],
+            outputs=[state_out, self._camera_poses],
         )
+
+    def _observe(self) -> None:
+        position, _, jacobian = self.kinematics.pose_and_jacobian(self.joint_q[:, 0:6])
+        self.obs["cpe"].copy_(position)
+        self._jacobian.copy_(jacobian)
+        self._gather(self._wp["obs_state"])
         self.camera.render(self.state, self._camera_poses, self._wp["obs_rgb"])
 
     @property

@@ -76,6 +76,7 @@ def test_time_limit_truncates_and_resets():
     assert (info["episode_steps"] == 3).all()
     assert (env.episode_step == 0).all()
     assert not torch.allclose(obs["state"][:, 0:3], first[:, 0:3])  # new cubes
+    torch.testing.assert_close(info["final_state"][:, 0:3], first[:, 0:3], atol=2e-3, rtol=0)  # the old ones
 
 
 @pytest.mark.parametrize(
