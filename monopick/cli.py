@@ -1,4 +1,4 @@
-"""Command line: ``monopick demo ...``."""
+"""Command line: ``monopick demo ...`` and ``monopick eval ...``."""
 
 from __future__ import annotations
 
@@ -13,6 +13,7 @@ from tqdm import tqdm
 
 from .config import EnvConfig
 from .env import PickPlaceEnv
+from .evaluate import PAPER_ROWS, markdown_table, run_episodes
 from .expert import ScriptedExpert
 from .viz import mosaic, save_png
 
@@ -20,14 +21,18 @@ POLICIES = ("expert", "random", "zero")
 
 
 def _make_policy(name: str, env: PickPlaceEnv, seed: int):
+    """A built-in policy by name, or a trained one from a checkpoint path."""
+    if name not in POLICIES:
+        path = Path(name)
+        if not path.is_file():
+            raise ValueError(f"--policy {name!r} is neither one of {POLICIES} nor an existing checkpoint file")
+        raise ValueError(f"--policy {name!r}: loading trained checkpoints is not available yet")
     if name == "expert":
         return ScriptedExpert(env)
     generator = torch.Generator(device=env.device).manual_seed(seed)
     if name == "random":
         return lambda obs: torch.rand(env.num_envs, 7, generator=generator, device=env.device) * 2.0 - 1.0
-    if name == "zero":
-        return lambda obs: torch.zeros(env.num_envs, 7, device=env.device)
-    raise ValueError(f"unknown policy {name!r}; choose one of {POLICIES}")
+    return lambda obs: torch.zeros(env.num_envs, 7, device=env.device)
 
 
 def run_demo(args: argparse.Namespace) -> dict:
@@ -87,28 +92,71 @@ def run_demo(args: argparse.Namespace) -> dict:
     return summary
 
 
+def run_eval(args: argparse.Namespace) -> list[dict]:
+    """Table 1 for every ``--policy``: exactly ``--episodes`` fresh episodes each; writes JSON and markdown."""
+    rows = []
+    for name in args.policy:
+        cfg = EnvConfig(
+            num_envs=args.num_envs or min(args.episodes, 256),
+            device=args.device,
+            seed=args.seed,
+            image_size=args.image_size,
+            renderer=args.renderer,
+        )
+        env = PickPlaceEnv(cfg)
+        policy = _make_policy(name, env, args.seed)
+        records = run_episodes(env, policy, args.episodes, progress=not args.quiet)
+        rows.append(records.row(name))
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    table = markdown_table(rows + [dict(r) for r in PAPER_ROWS])
+    (out / "table.md").write_text(table + "\n")
+    (out / "table.json").write_text(json.dumps({"seed": args.seed, "rows": rows, "reported": PAPER_ROWS}, indent=1))
+    print(table)
+    for row in rows:
+        failures = ", ".join(f"{k} {v}" for k, v in row["failures"].items() if v)
+        print(f"{row['policy']}: failures: {failures or 'none'}")
+    print(f"written: {out / 'table.md'}, {out / 'table.json'}")
+    return rows
+
+
+def _add_env_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--device", default=None, help="cpu, cuda or cuda:K (default: a GPU if there is one)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--image-size", type=int, default=64)
+    parser.add_argument("--renderer", default="warp", choices=("warp", "newton"))
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="monopick", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     demo = sub.add_parser("demo", help="run one episode per env with a built-in policy, count successes, save mosaics")
     demo.add_argument("--policy", choices=POLICIES, default="expert")
     demo.add_argument("--num-envs", type=int, default=16)
-    demo.add_argument("--device", default=None, help="cpu, cuda or cuda:K (default: a GPU if there is one)")
-    demo.add_argument("--seed", type=int, default=0)
-    demo.add_argument("--image-size", type=int, default=64)
-    demo.add_argument("--renderer", default="warp", choices=("warp", "newton"))
+    _add_env_arguments(demo)
     demo.add_argument("--episode-length", type=int, default=300)
     demo.add_argument("--watch", type=int, default=0, metavar="EVERY", help="also write the mosaic every EVERY steps")
     demo.add_argument("--out", default="runs/demo", help="folder for the PNG mosaics")
     demo.add_argument("--png-scale", type=int, default=2, help="upscale factor of the written mosaics")
     demo.add_argument("--json", action="store_true", help="print the summary as one JSON line")
-    demo.add_argument("--quiet", action="store_true", help="no progress bar")
+    evaluate = sub.add_parser("eval", help="the paper's Table 1: grasp / lift & align / stack over N fresh episodes")
+    evaluate.add_argument(
+        "--policy", action="append", required=True, help=f"one of {POLICIES} or a checkpoint path; repeatable"
+    )
+    evaluate.add_argument("--episodes", type=int, default=150)
+    evaluate.add_argument("--num-envs", type=int, default=None, help="parallel envs (default: min(episodes, 256))")
+    evaluate.add_argument("--out", default="runs/eval", help="folder for table.md and table.json")
+    _add_env_arguments(evaluate)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
+        if args.command == "eval":
+            run_eval(args)
+            return 0
         summary = run_demo(args)
     except (ValueError, TypeError) as error:
         print(f"monopick: error: {error}", file=sys.stderr)

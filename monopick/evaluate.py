@@ -1,0 +1,166 @@
+"""The paper's evaluation (Table 1): a fixed number of fresh episodes, all envs in parallel, no episode counted twice.
+
+Episode accounting: episode ``k`` (0 <= k < E) runs in the env that frees up when it is its turn. At the start env
+``i`` runs episode ``i``; whenever envs finish, the next unassigned episode numbers go to them in env order. An env
+left without an episode keeps stepping but is not counted, and the evaluation runs until every one of the E
+episodes has ended by itself (stack, time limit or physics reset): none is cut short by the batch. With the same
+policy, seed and E the same episodes get the same numbers, so the table is reproducible.
+
+Failure causes, judged from the privileged state at an episode's last step (``info["final_state"]``):
+
+- ``never_grasped``: the white cube was never held;
+- ``purple_knocked_off``: the purple cube left the table top;
+- ``dropped``: grasped, never over the purple cube, and not held at the end;
+- ``rolled_off``: it was over the purple cube (lift & align) but is not on it at the end;
+- ``timed_out``: anything else that ran out of time (e.g. still holding the cube).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import torch
+from tqdm import tqdm
+
+from .env import PickPlaceEnv
+from .kernels.observe import STATE_SLICES
+
+Policy = Callable[[dict[str, torch.Tensor]], torch.Tensor]
+FAILURE_CAUSES = ("never_grasped", "purple_knocked_off", "dropped", "rolled_off", "timed_out")
+PAPER_ROWS = (
+    {"policy": "paper: pixels + CPE (reported)", "grasp": 149, "lift_align": 149, "stack": 147, "episodes": 150,
+     "mean_steps": 125.7, "mean_reward": 541.8},
+    {"policy": "paper: MLP on cube centres (reported)", "grasp": 150, "lift_align": 149, "stack": 148, "episodes": 150,
+     "mean_steps": 51.3, "mean_reward": 577.5},
+)  # fmt: skip
+
+
+@dataclass
+class EpisodeRecords:
+    """Per-episode outcomes, each a tensor of shape (E,), indexed by episode number."""
+
+    grasped: torch.Tensor
+    lifted_aligned: torch.Tensor
+    stacked: torch.Tensor
+    steps: torch.Tensor
+    reward: torch.Tensor
+    cause: torch.Tensor
+    """Index into :data:`FAILURE_CAUSES`, -1 for a stack."""
+    env_index: torch.Tensor
+    """Which env ran the episode."""
+    seen: torch.Tensor = field(repr=False)
+    """How many times each episode was recorded (1 for every episode once the evaluation is done)."""
+
+    def row(self, name: str) -> dict:
+        """The Table 1 row of these episodes, plus failure counts."""
+        episodes = int(self.stacked.numel())
+        stacked = self.stacked
+        causes = {c: int((self.cause == i).sum()) for i, c in enumerate(FAILURE_CAUSES)}
+        return {
+            "policy": name,
+            "episodes": episodes,
+            "grasp": int(self.grasped.sum()),
+            "lift_align": int(self.lifted_aligned.sum()),
+            "stack": int(stacked.sum()),
+            "mean_steps": round(float(self.steps[stacked].float().mean()), 1) if bool(stacked.any()) else None,
+            "mean_reward": round(float(self.reward.mean()), 1),
+            "failures": causes,
+        }
+
+
+def classify_failures(final_state: torch.Tensor, grasped, lifted_aligned, stacked, env: PickPlaceEnv) -> torch.Tensor:
+    """Cause index (N,) of each ending episode from its final privileged state (N, K); -1 where it stacked."""
+    spec, cfg = env.cfg.scene, env.cfg
+    s = STATE_SLICES
+    white, purple, grip = final_state[:, s["white_pos"]], final_state[:, s["purple_pos"]], final_state[:, s["grip_pos"]]
+    table_z = spec.table_center[2]
+    offset = (purple[:, :2] - torch.tensor(spec.table_center[:2], device=purple.device)).abs().amax(dim=1)
+    purple_off = (purple[:, 2] < table_z) | (offset > 0.5 * spec.table_size)
+    held = ((white - grip).norm(dim=1) < cfg.hold_distance) & (
+        white[:, 2] - 0.5 * spec.white_size > table_z + cfg.lift_min
+    )
+    cause = torch.full_like(stacked, FAILURE_CAUSES.index("timed_out"), dtype=torch.long)
+    cause = torch.where(lifted_aligned & ~held, FAILURE_CAUSES.index("rolled_off"), cause)
+    cause = torch.where(grasped & ~lifted_aligned & ~held, FAILURE_CAUSES.index("dropped"), cause)
+    cause = torch.where(purple_off, FAILURE_CAUSES.index("purple_knocked_off"), cause)
+    cause = torch.where(~grasped, FAILURE_CAUSES.index("never_grasped"), cause)
+    return torch.where(stacked, -1, cause)
+
+
+def run_episodes(
+    env: PickPlaceEnv,
+    policy: Policy,
+    episodes: int,
+    on_step: Callable[[dict, torch.Tensor, torch.Tensor, torch.Tensor], None] | None = None,
+    progress: bool = True,
+) -> EpisodeRecords:
+    """Run exactly ``episodes`` fresh episodes (see module doc) and return their outcomes.
+
+    ``on_step(obs, episode_of_env, ended, info)`` is called after every step with the episode number each env ran
+    during that step (-1 if none) and which of them ended, e.g. to record videos.
+    """
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+        raise ValueError(f"episodes must be a positive integer, got {episodes!r}")
+    n, dev = env.num_envs, env.device
+    records = EpisodeRecords(
+        grasped=torch.zeros(episodes, dtype=torch.bool, device=dev),
+        lifted_aligned=torch.zeros(episodes, dtype=torch.bool, device=dev),
+        stacked=torch.zeros(episodes, dtype=torch.bool, device=dev),
+        steps=torch.zeros(episodes, dtype=torch.int32, device=dev),
+        reward=torch.zeros(episodes, device=dev),
+        cause=torch.zeros(episodes, dtype=torch.long, device=dev),
+        env_index=torch.full((episodes,), -1, dtype=torch.long, device=dev),
+        seen=torch.zeros(episodes, dtype=torch.int32, device=dev),
+    )
+    env_ids = torch.arange(n, device=dev)
+    episode_of_env = torch.where(env_ids < episodes, env_ids, -1)
+    next_episode = torch.tensor(min(n, episodes), device=dev)
+    obs = env.reset()
+    bar = tqdm(total=episodes, desc="episodes", unit="ep", disable=not progress)
+    counted = 0
+    step = 0
+    while counted < episodes:
+        obs, _, terminated, truncated, info = env.step(policy(obs))
+        ended = terminated | truncated
+        counted_now = ended & (episode_of_env >= 0)
+        slots = episode_of_env[counted_now]
+        cause = classify_failures(info["final_state"], info["grasped"], info["lifted_aligned"], info["stacked"], env)
+        for name in ("grasped", "lifted_aligned", "stacked"):
+            getattr(records, name)[slots] = info[name][counted_now]
+        records.steps[slots] = info["episode_steps"][counted_now]
+        records.reward[slots] = info["episode_return"][counted_now]
+        records.cause[slots] = cause[counted_now]
+        records.env_index[slots] = env_ids[counted_now]
+        records.seen[slots] += 1
+        if on_step is not None:
+            on_step(obs, episode_of_env, ended, info)
+        # The next episode numbers go to the envs that just ended, in env order.
+        candidates = next_episode + torch.cumsum(ended.long(), 0) - 1
+        assigned = torch.where(candidates < episodes, candidates, -1)
+        episode_of_env = torch.where(ended, assigned, episode_of_env)
+        next_episode = next_episode + ended.long().sum()
+        step += 1
+        if step % 10 == 0 or bool(counted_now.any()):
+            now = int((records.seen > 0).sum())
+            bar.update(now - counted)
+            counted = now
+    bar.close()
+    if not bool((records.seen == 1).all()):
+        raise RuntimeError("episode accounting: an episode was recorded more than once")
+    return records
+
+
+def markdown_table(rows: list[dict]) -> str:
+    """Table 1 as markdown: successes / episodes, mean steps of successful episodes, mean episode reward."""
+    lines = [
+        "| policy | Grasp | Lift & Align | Stack | mean steps (stacks) | mean reward |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        e = r["episodes"]
+        lines.append(
+            f"| {r['policy']} | {r['grasp']}/{e} | {r['lift_align']}/{e} | {r['stack']}/{e} | "
+            f"{r['mean_steps'] if r['mean_steps'] is not None else '-'} | {r['mean_reward']} |"
+        )
+    return "\n".join(lines)
