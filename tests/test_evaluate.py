@@ -1,0 +1,74 @@
+"""Evaluation: exactly E episodes, each counted once, counts equal to the flags logged per episode."""
+
+import pytest
+import torch
+
+from monopick import EnvConfig, PickPlaceEnv
+from monopick.evaluate import FAILURE_CAUSES, run_episodes
+from monopick.expert import ScriptedExpert
+
+
+def make_env(n: int, **overrides) -> PickPlaceEnv:
+    return PickPlaceEnv(EnvConfig(num_envs=n, device="cpu", seed=3, image_size=8, renderer="newton", **overrides))
+
+
+class Log:
+    """Records every ended episode the way a user would see it in ``info``."""
+
+    def __init__(self):
+        self.ended = []
+
+    def __call__(self, obs, episode_of_env, ended, info):
+        for env in ended.nonzero().flatten().tolist():
+            self.ended.append((int(episode_of_env[env]), env, bool(info["stacked"][env]), bool(info["grasped"][env])))
+
+
+def test_exactly_the_requested_episodes_each_once():
+    env = make_env(3, episode_length=4)
+    log = Log()
+    records = run_episodes(env, lambda obs: torch.zeros(3, 7), 7, on_step=log, progress=False)
+    counted = [e for e in log.ended if e[0] >= 0]
+    assert sorted(e[0] for e in counted) == list(range(7))  # each episode number once
+    assert [e[1] for e in sorted(counted)] == [0, 1, 2, 0, 1, 2, 0]  # handed out in env order as envs free up
+    assert (records.seen == 1).all() and (records.steps == 4).all()
+    assert records.env_index.tolist() == [0, 1, 2, 0, 1, 2, 0]
+    assert len(log.ended) == 9  # envs 1 and 2 ran a third, uncounted episode while env 0 finished episode 6
+    assert (records.cause == FAILURE_CAUSES.index("never_grasped")).all()
+
+
+def test_expert_counts_match_its_logged_flags():
+    env = make_env(4)
+    log = Log()
+    records = run_episodes(env, ScriptedExpert(env), 6, on_step=log, progress=False)
+    logged = {e[0]: e for e in log.ended if e[0] >= 0}
+    assert sorted(logged) == list(range(6))
+    row = records.row("expert")
+    assert row["stack"] == sum(e[2] for e in logged.values()) and row["grasp"] == sum(e[3] for e in logged.values())
+    assert row["stack"] >= 5 and row["episodes"] == 6
+    assert sum(row["failures"].values()) == 6 - row["stack"]
+    assert row["mean_steps"] is not None and 30 < row["mean_steps"] < 300
+
+
+@pytest.mark.parametrize("episodes", [0, -1, 2.5, True])
+def test_bad_episode_counts_raise(episodes):
+    with pytest.raises(ValueError, match="episodes"):
+        run_episodes(make_env(1), lambda obs: torch.zeros(1, 7), episodes, progress=False)
+
+
+def test_eval_cli_is_deterministic_and_writes_the_table(tmp_path, capsys):
+    from monopick.cli import main
+
+    tables = []
+    for run in range(2):
+        out = tmp_path / f"run{run}"
+        args = ["eval", "--policy", "expert", "--policy", "random", "--episodes", "3", "--num-envs", "3"]
+        assert (
+            main(args + ["--device", "cpu", "--renderer", "newton", "--image-size", "8", "--out", str(out), "--quiet"])
+            == 0
+        )
+        tables.append((out / "table.json").read_text())
+        assert "| expert | " in (out / "table.md").read_text()
+        assert "paper: pixels + CPE (reported)" in (out / "table.md").read_text()
+    assert tables[0] == tables[1]
+    assert main(["eval", "--policy", str(tmp_path / "missing.pt"), "--device", "cpu"]) == 2
+    assert "neither one of" in capsys.readouterr().err
