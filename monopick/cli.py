@@ -120,6 +120,25 @@ def run_eval(args: argparse.Namespace) -> list[dict]:
     return rows
 
 
+def run_export_usd(args: argparse.Namespace) -> None:
+    """Write the scene, and with ``--policy`` a recorded rollout, of the chosen worlds to ``--out``."""
+    from .usd import export_scene, record_rollout
+
+    worlds = [int(w) for w in args.worlds.split(",") if w.strip()]
+    if not worlds or min(worlds) < 0:
+        raise ValueError(f"--worlds must list world indices >= 0, got {args.worlds!r}")
+    cfg = EnvConfig(
+        num_envs=max(worlds) + 1, device=args.device, seed=args.seed, image_size=args.image_size, renderer=args.renderer
+    )
+    env = PickPlaceEnv(cfg)
+    if args.policy is None:
+        env.reset()
+        path = export_scene(env, args.out, worlds)
+    else:
+        path = record_rollout(env, _make_policy(args.policy, env, args.seed), args.steps, args.out, worlds)
+    print(f"written: {path} ({path.stat().st_size / 1024:.0f} KiB, worlds {worlds})")
+
+
 def _add_env_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--device", default=None, help="cpu, cuda or cuda:K (default: a GPU if there is one)")
     parser.add_argument("--seed", type=int, default=0)
@@ -148,6 +167,12 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--num-envs", type=int, default=None, help="parallel envs (default: min(episodes, 256))")
     evaluate.add_argument("--out", default="runs/eval", help="folder for table.md and table.json")
     _add_env_arguments(evaluate)
+    usd = sub.add_parser("export-usd", help="write the scene (and a recorded rollout) as USD with physics schemas")
+    usd.add_argument("--out", required=True, help="output file: .usda (text) or .usd / .usdc (binary)")
+    usd.add_argument("--policy", default=None, help=f"record a rollout of this policy ({POLICIES} or a checkpoint)")
+    usd.add_argument("--steps", type=int, default=300, help="policy steps to record")
+    usd.add_argument("--worlds", default="0", help="comma-separated world indices to write, e.g. 0,1,2")
+    _add_env_arguments(usd)
     return parser
 
 
@@ -156,6 +181,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.command == "eval":
             run_eval(args)
+            return 0
+        if args.command == "export-usd":
+            run_export_usd(args)
             return 0
         summary = run_demo(args)
     except (ValueError, TypeError) as error:
