@@ -1,0 +1,145 @@
+"""Rollout collection against the environment contract (see ppo.py), on the device.
+
+:func:`collect_rollout` fills a :class:`RolloutStorage` with ``horizon`` steps of all N
+envs and computes GAE; per step::
+
+    out = ppo.act(obs)                                   # raw actions, log-prob, V(o_t), mu, sigma
+    storage.add(obs, ...)                                # before step: env buffers may be reused
+    obs, r, term, trunc, info = env.step(out.actions.clamp(-1, 1))
+    r = r + gamma * V(o_t) * (trunc & ~term)             # time-out bootstrap (cfg.value_bootstrap)
+    storage.add_outcome(r, term | trunc)
+
+then ``storage.compute_returns(ppo.value(obs), gamma, lambda)``.
+:class:`EpisodeStats` keeps episode returns, lengths and success (= terminated) counts on
+the device and reads them back once per :meth:`EpisodeStats.pop`. :class:`Runner` ties
+env, learner, storage and statistics into ``train_iteration()``.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping
+from typing import Any
+
+import torch
+
+from .ppo import PPO
+from .storage import RolloutStorage, bootstrap_timeouts
+
+__all__ = ["collect_rollout", "EpisodeStats", "Runner"]
+
+Obs = Mapping[str, torch.Tensor]
+
+
+class EpisodeStats:
+    """On-device episode bookkeeping for N envs (raw rewards, without the bootstrap)."""
+
+    def __init__(self, num_envs: int, device: torch.device | str = "cpu") -> None:
+        self.device = torch.device(device)
+        self.episode_return = torch.zeros(num_envs, dtype=torch.float64, device=self.device)
+        self.episode_length = torch.zeros(num_envs, dtype=torch.float64, device=self.device)
+        # episodes, sum of returns, sum of lengths, successes, sum of step rewards, steps
+        self._sums = torch.zeros(6, dtype=torch.float64, device=self.device)
+
+    def update(self, reward: torch.Tensor, terminated: torch.Tensor, truncated: torch.Tensor) -> None:
+        """Account one step: reward float (N,), terminated / truncated bool (N,)."""
+        r = reward.to(torch.float64)
+        self.episode_return += r
+        self.episode_length += 1.0
+        done = terminated | truncated
+        d = done.to(torch.float64)
+        self._sums += torch.stack(
+            [
+                d.sum(),
+                (self.episode_return * d).sum(),
+                (self.episode_length * d).sum(),
+                terminated.to(torch.float64).sum(),
+                r.sum(),
+                torch.full((), float(r.numel()), dtype=torch.float64, device=self.device),
+            ]
+        )
+        self.episode_return.masked_fill_(done, 0.0)
+        self.episode_length.masked_fill_(done, 0.0)
+
+    def pop(self) -> dict[str, float]:
+        """Means since the last pop (one host sync) and reset the sums.
+
+        Keys: episodes, episode_return, episode_length, success_rate (NaN without
+        finished episodes), reward_mean (mean per-step reward)."""
+        n, ret, length, succ, rsum, steps = self._sums.tolist()
+        self._sums.zero_()
+        nan = float("nan")
+        return {
+            "episodes": n,
+            "episode_return": ret / n if n else nan,
+            "episode_length": length / n if n else nan,
+            "success_rate": succ / n if n else nan,
+            "reward_mean": rsum / steps if steps else nan,
+        }
+
+
+def collect_rollout(
+    env: Any,
+    ppo: PPO,
+    storage: RolloutStorage,
+    obs: Obs,
+    stats: EpisodeStats | None = None,
+) -> Obs:
+    """Fill ``storage`` (cleared first) with ``storage.num_steps`` steps from ``obs`` on
+    and compute advantages/returns. Returns the observation after the last step (feed it
+    to the next call). No host sync happens here."""
+    cfg = ppo.cfg
+    storage.clear()
+    for _ in range(storage.num_steps):
+        out = ppo.act(obs)
+        storage.add(obs, out.actions, out.log_prob, out.value, out.mu, out.sigma)
+        obs, reward, terminated, truncated, _info = env.step(out.actions.clamp(-1.0, 1.0))
+        terminated = terminated.bool()
+        truncated = truncated.bool()
+        if stats is not None:
+            stats.update(reward, terminated, truncated)
+        if cfg.value_bootstrap:
+            reward = bootstrap_timeouts(reward, out.value, terminated, truncated, cfg.gamma)
+        storage.add_outcome(reward, terminated | truncated)
+    storage.compute_returns(ppo.value(obs), cfg.gamma, cfg.gae_lambda)
+    return obs
+
+
+class Runner:
+    """env + :class:`PPO` + storage + episode statistics.
+
+    ``runner.train_iteration()`` collects one rollout, runs one update and returns the
+    learner metrics merged with ``episode/*`` statistics and ``time/*`` throughput."""
+
+    def __init__(self, env: Any, ppo: PPO) -> None:
+        self.env = env
+        self.ppo = ppo
+        self.storage = ppo.make_storage()
+        self.stats = EpisodeStats(env.num_envs, ppo.device)
+        self.obs: Obs | None = None
+        self.env_steps = 0
+
+    def reset(self) -> None:
+        """``env.reset()`` and keep the observation."""
+        self.obs = self.env.reset()
+
+    def train_iteration(self) -> dict[str, float]:
+        """One rollout + one update; returns metrics (floats)."""
+        if self.obs is None:
+            self.reset()
+        assert self.obs is not None
+        t0 = time.perf_counter()
+        self.obs = collect_rollout(self.env, self.ppo, self.storage, self.obs, self.stats)
+        if self.ppo.device.type == "cuda":
+            torch.cuda.synchronize(self.ppo.device)
+        t1 = time.perf_counter()
+        metrics = self.ppo.update(self.storage)  # ends with a host sync
+        t2 = time.perf_counter()
+        self.env_steps += self.storage.batch_size
+        out = dict(metrics)
+        out.update({f"episode/{k}": v for k, v in self.stats.pop().items()})
+        out["time/collect_s"] = t1 - t0
+        out["time/update_s"] = t2 - t1
+        out["time/steps_per_s"] = self.storage.batch_size / max(t2 - t0, 1e-9)
+        out["env_steps"] = float(self.env_steps)
+        return out

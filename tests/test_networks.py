@@ -1,0 +1,180 @@
+"""Actor-critic networks: shapes, parameter separation, gradient flow, init."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import numpy as np
+import pytest
+import torch
+
+from monopick.rl.config import PPOConfig
+from monopick.rl.networks import PRESETS, ActorCritic
+
+A = 7
+K = 12
+
+
+@pytest.fixture(autouse=True)
+def _one_intra_op_thread() -> Iterator[None]:
+    """Tiny tensors: a single intra-op thread is as fast and does not stall when other
+    processes occupy the second core (OpenMP barriers then wait for a descheduled thread)."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(threads)
+
+
+def fresh_gen() -> torch.Generator:
+    seed = int(np.random.SeedSequence().entropy % 2**31)
+    print(f"random seed: {seed}")
+    return torch.Generator().manual_seed(seed)
+
+
+def make_obs(B: int, image_size: int, gen: torch.Generator) -> dict[str, torch.Tensor]:
+    return {
+        "rgb": torch.randint(0, 256, (B, 3, image_size, image_size), generator=gen, dtype=torch.uint8),
+        "cpe": torch.randn(B, 3, generator=gen),
+        "state": torch.randn(B, K, generator=gen),
+    }
+
+
+def ids(params: object) -> set[int]:
+    return {id(p) for p in params}  # type: ignore[attr-defined]
+
+
+@pytest.mark.parametrize("image_size", [64, 84, 32])
+@pytest.mark.parametrize("network", ["paper", "fast"])
+def test_pixel_output_shapes(network: str, image_size: int) -> None:
+    cfg = PPOConfig(network=network)  # type: ignore[arg-type]
+    m = ActorCritic(cfg, A, image_size=image_size, state_dim=K)
+    obs = m.normalize_obs(make_obs(5, image_size, fresh_gen()))
+    assert set(obs) == {"rgb", "cpe"}
+    mu, v = m(obs)
+    assert mu.shape == (5, A) and v.shape == (5,)
+    assert m.actor_mean(obs).shape == (5, A) and m.critic_value(obs).shape == (5,)
+    assert torch.allclose(m.actor_mean(obs), mu) and torch.allclose(m.critic_value(obs), v)
+    assert m.log_std.shape == (A,)
+    assert torch.isfinite(mu).all() and torch.isfinite(v).all()
+
+
+def test_paper_architecture() -> None:
+    m = ActorCritic(PPOConfig(), A, image_size=64, state_dim=K)
+    enc = m.actor_encoder
+    assert enc is not None
+    convs = [layer for layer in enc.convs if isinstance(layer, torch.nn.Conv2d)]
+    assert [c.out_channels for c in convs] == [8, 16, 32, 64]
+    assert all(c.kernel_size == (3, 3) for c in convs)
+    assert sum(isinstance(layer, torch.nn.MaxPool2d) for layer in enc.convs) == 4
+    assert enc.flat_dim == 64 * 4 * 4 and enc.out_dim == 768
+    linears = [layer.out_features for layer in m.actor_trunk.head if isinstance(layer, torch.nn.Linear)]
+    assert linears == [512, 256, 128, 64]
+    assert PRESETS["paper"].lowdim_fc == 256
+
+
+def test_state_mode_shapes_and_keys() -> None:
+    cfg = PPOConfig(obs_mode="state")
+    m = ActorCritic(cfg, A, state_dim=K)
+    assert m.obs_keys == ("state",)
+    obs = m.normalize_obs(make_obs(4, 32, fresh_gen()))
+    mu, v = m(obs)
+    assert mu.shape == (4, A) and v.shape == (4,)
+
+
+def test_asymmetric_critic_reads_state() -> None:
+    m = ActorCritic(PPOConfig(asymmetric_critic=True), A, image_size=32, state_dim=K)
+    assert m.actor_keys == ("rgb", "cpe") and m.critic_keys == ("state",)
+    obs = make_obs(3, 32, fresh_gen())
+    v1 = m.critic_value(m.normalize_obs(obs))
+    obs2 = dict(obs, rgb=torch.zeros_like(obs["rgb"]))
+    assert torch.equal(v1, m.critic_value(m.normalize_obs(obs2)))
+
+
+@pytest.mark.parametrize("cfg", [PPOConfig(), PPOConfig(obs_mode="state"), PPOConfig(asymmetric_critic=True)])
+def test_actor_and_critic_parameters_are_disjoint(cfg: PPOConfig) -> None:
+    m = ActorCritic(cfg, A, image_size=32, state_dim=K)
+    actor, critic = ids(m.actor_parameters()), ids(m.critic_parameters())
+    assert not actor & critic
+    assert actor | critic == ids(m.parameters())
+
+
+def test_fast_preset_shares_only_the_encoder() -> None:
+    m = ActorCritic(PPOConfig(network="fast"), A, image_size=32, state_dim=K)
+    assert m.shared_encoder and m.actor_encoder is not None
+    shared = ids(m.actor_parameters()) & ids(m.critic_parameters())
+    assert shared == ids(m.actor_encoder.parameters())
+
+
+@pytest.mark.parametrize("network", ["paper", "fast"])
+def test_gradients_reach_both_branches(network: str) -> None:
+    m = ActorCritic(PPOConfig(network=network), A, image_size=32, state_dim=K)  # type: ignore[arg-type]
+    obs = m.normalize_obs(make_obs(6, 32, fresh_gen()))
+    mu, v = m(obs)
+    mu.square().sum().backward(retain_graph=True)
+    enc = m.actor_encoder
+    assert enc is not None
+    first_conv = enc.convs[0]
+    assert first_conv.weight.grad is not None and first_conv.weight.grad.abs().sum() > 0  # image branch
+    lowdim = m.actor_trunk.lowdim[0]
+    assert lowdim.weight.grad is not None and lowdim.weight.grad.abs().sum() > 0  # cpe branch
+    assert m.value.weight.grad is None  # the actor loss does not touch the critic head
+    if not m.shared_encoder:
+        assert all(p.grad is None for p in m.critic_parameters())
+    m.zero_grad(set_to_none=True)
+    v.sum().backward()
+    cenc = m.critic_encoder if m.critic_encoder is not None else enc
+    assert cenc.convs[0].weight.grad.abs().sum() > 0
+    assert m.critic_trunk.lowdim[0].weight.grad.abs().sum() > 0
+    if not m.shared_encoder:
+        assert all(p.grad is None for p in m.actor_parameters())
+
+
+def test_channels_last_matches_contiguous() -> None:
+    gen = fresh_gen()
+    obs = make_obs(4, 48, gen)
+    a = ActorCritic(PPOConfig(seed=3), A, image_size=48, state_dim=K)
+    b = ActorCritic(PPOConfig(seed=3, channels_last=True), A, image_size=48, state_dim=K)
+    assert b.actor_encoder is not None
+    assert b.actor_encoder.convs[0].weight.is_contiguous(memory_format=torch.channels_last)
+    mu_a, v_a = a(a.normalize_obs(obs))
+    mu_b, v_b = b(b.normalize_obs(obs))
+    torch.testing.assert_close(mu_a, mu_b, rtol=1e-4, atol=1e-5)
+    torch.testing.assert_close(v_a, v_b, rtol=1e-4, atol=1e-5)
+
+
+def test_init_is_seeded_and_does_not_touch_global_rng() -> None:
+    state = torch.random.get_rng_state()
+    a = ActorCritic(PPOConfig(seed=1), A, image_size=32, state_dim=K)
+    assert torch.equal(state, torch.random.get_rng_state())
+    b = ActorCritic(PPOConfig(seed=1), A, image_size=32, state_dim=K)
+    c = ActorCritic(PPOConfig(seed=2), A, image_size=32, state_dim=K)
+    for pa, pb in zip(a.parameters(), b.parameters(), strict=True):
+        assert torch.equal(pa, pb)
+    pairs = zip(a.parameters(), c.parameters(), strict=True)
+    assert any(not torch.equal(pa, pc) for pa, pc in pairs if pa.abs().sum() > 0)
+    assert torch.all(a.log_std == 0.0)
+    d = ActorCritic(PPOConfig(init_log_std=-1.5), A, image_size=32, state_dim=K)
+    assert torch.all(d.log_std == -1.5)
+
+
+def test_input_normalisation_and_image_scaling() -> None:
+    gen = fresh_gen()
+    m = ActorCritic(PPOConfig(), A, image_size=32, state_dim=K)
+    obs = make_obs(50, 32, gen)
+    obs["cpe"] = obs["cpe"] * 0.1 + torch.tensor([0.5, -0.2, 0.3])
+    m.update_normalizers(obs)
+    n = m.normalize_obs(obs)
+    assert n["rgb"].dtype == torch.uint8  # scaled inside the encoder
+    torch.testing.assert_close(n["cpe"].mean(0), torch.zeros(3), atol=1e-5, rtol=0)
+    torch.testing.assert_close(n["cpe"].std(0, unbiased=False), torch.ones(3), atol=1e-3, rtol=0)
+    off = ActorCritic(PPOConfig(normalize_input=False), A, image_size=32, state_dim=K)
+    assert len(off.normalizers) == 0 and torch.equal(off.normalize_obs(obs)["cpe"], obs["cpe"])
+
+
+def test_small_image_rejected() -> None:
+    with pytest.raises(ValueError, match="image_size"):
+        ActorCritic(PPOConfig(), A, image_size=16, state_dim=K)
+    with pytest.raises(ValueError, match="image_size"):
+        ActorCritic(PPOConfig(), A, state_dim=K)
