@@ -1,0 +1,71 @@
+"""PPO training throughput on the real environment: collection + update, env-steps/s, for pixels and state.
+
+    python -m benchmarks.train_step --device cuda --num-envs 4096 --modes pixels state --networks paper fast
+
+Each configuration runs ``--warmup`` untimed iterations, then ``--iterations`` timed ones (one iteration =
+``horizon`` env steps of all envs + the PPO update); the figure is env steps over wall time, median per iteration.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import torch
+
+from benchmarks.common import report
+from monopick import EnvConfig, PickPlaceEnv
+from monopick.rl.config import PPOConfig
+from monopick.rl.ppo import PPO
+from monopick.rl.runner import Runner
+
+
+def measure(mode: str, network: str, args: argparse.Namespace) -> dict:
+    env = PickPlaceEnv(EnvConfig(num_envs=args.num_envs, device=args.device, image_size=args.image_size))
+    cfg = PPOConfig(obs_mode=mode, network=network, horizon=args.horizon)
+    runner = Runner(env, PPO.from_env(cfg, env))
+    for _ in range(args.warmup):
+        runner.train_iteration()
+    times, collect, update = [], [], []
+    for _ in range(args.iterations):
+        start = time.perf_counter()
+        metrics = runner.train_iteration()
+        times.append(time.perf_counter() - start)
+        collect.append(metrics["time/collect_s"])
+        update.append(metrics["time/update_s"])
+    batch = args.num_envs * cfg.horizon
+    return {
+        "benchmark": "train_step",
+        "card": env.wp_device.name,
+        "mode": mode,
+        "network": network if mode == "pixels" else "mlp",
+        "num_envs": args.num_envs,
+        "image_size": args.image_size,
+        "horizon": cfg.horizon,
+        "mini_epochs": cfg.mini_epochs,
+        "collect_s": round(statistics.median(collect), 3),
+        "update_s": round(statistics.median(update), 3),
+        "env_steps_per_s": round(batch / statistics.median(times), 1),
+        "peak_gpu_mem_gb": round(torch.cuda.max_memory_allocated() / 2**30, 2) if torch.cuda.is_available() else None,
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--device", default=None)
+    parser.add_argument("--num-envs", type=int, default=8)
+    parser.add_argument("--image-size", type=int, default=64)
+    parser.add_argument("--horizon", type=int, default=32)
+    parser.add_argument("--modes", nargs="+", default=["pixels", "state"], choices=("pixels", "state"))
+    parser.add_argument("--networks", nargs="+", default=["paper"], choices=("paper", "fast"))
+    parser.add_argument("--warmup", type=int, default=1)
+    parser.add_argument("--iterations", type=int, default=3)
+    args = parser.parse_args()
+    configs = [(m, n) for m in args.modes for n in (args.networks if m == "pixels" else ["paper"])]
+    rows = [measure(m, n, args) for m, n in configs]
+    report(rows, ("card", "mode", "network", "num_envs", "collect_s", "update_s", "env_steps_per_s"))
+
+
+if __name__ == "__main__":
+    main()
