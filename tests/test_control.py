@@ -2,10 +2,10 @@
 
 import numpy as np
 import warp as wp
-from monopick.kernels.control import actions_to_targets
 
 from monopick import EnvConfig
 from monopick.env import control_params
+from monopick.kernels.control import actions_to_targets
 from monopick.scene import build_scene
 
 

@@ -2,10 +2,10 @@
 
 import numpy as np
 import warp as wp
-from monopick.kernels.reset import reset_worlds
 
 from monopick import EnvConfig
 from monopick.env import reset_params
+from monopick.kernels.reset import reset_worlds
 from monopick.scene import build_scene, default_joint_q
 
 

@@ -2,10 +2,10 @@
 
 import numpy as np
 import warp as wp
-from monopick.kernels.reward import compute_reward
 
 from monopick import EnvConfig
 from monopick.env import reward_params
+from monopick.kernels.reward import compute_reward
 
 BODIES = 6  # a, b, c, d, e and one unused body per world, to check the world stride
 A, B, C, D, E = range(5)

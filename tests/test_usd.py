@@ -2,12 +2,12 @@
 
 import math
 
+import newton
 import numpy as np
 import pytest
 import torch
 from pxr import Usd, UsdGeom, UsdPhysics
 
-import newton
 from monopick import EnvConfig, PickPlaceEnv
 from monopick.expert import ScriptedExpert
 from monopick.usd import export_scene, import_options, record_rollout

@@ -1,0 +1,221 @@
+"""Throughput of RayCastCamera against Newton's SensorCamera on the same states and camera poses.
+
+Prints one JSON line per (num_envs, size) and a markdown table at the end. Both renderers draw colour for every
+world once per frame; Newton's frame also refits its shape BVH (it must, whenever bodies move), reported
+separately. Warm-up frames are excluded; each repeat synchronises the device, runs a batch of frames,
+synchronises again and takes the wall time; the median repeat is reported.
+
+    python benchmarks/render.py                                        # CPU defaults, about a minute
+    python benchmarks/render.py --num-envs 256 1024 4096 16384 --sizes 64 128   # GPU sweep
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import statistics
+import time
+from collections.abc import Callable
+
+import newton
+import numpy as np
+import warp as wp
+from newton.sensors import SensorCamera
+
+from monopick.camera import RayCastCamera
+
+
+def _look_at(eye: np.ndarray, target: np.ndarray) -> wp.transform:
+    """Pose at ``eye`` whose -Z axis points at ``target`` with +Y towards world +Z."""
+    forward = (target - eye) / np.linalg.norm(target - eye)
+    right = np.cross(forward, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
+    rot = np.stack([right, np.cross(right, forward), -forward], axis=1)
+    return wp.transform(wp.vec3(*eye), wp.quat_from_matrix(wp.mat33(*rot.ravel())))
+
+
+def standin_scene(
+    num_envs: int, device: wp.context.Device
+) -> tuple[newton.Model, newton.State, np.ndarray, np.ndarray]:
+    """An arm-like scene: ground plane, table, a 21-link chain of capsules/cylinders/boxes, two cubes.
+
+    Returns the model, a state with per-world jittered poses, and each world's camera position and look-at
+    target [m], shape ``(num_envs, 3)`` each: side-on, arm and table in view.
+    """
+    rng = np.random.default_rng(0)
+    world = newton.ModelBuilder()
+    world.add_shape_box(
+        -1,
+        xform=wp.transform((0.0, 0.8, -0.025), wp.quat_identity()),
+        hx=0.4,
+        hy=0.4,
+        hz=0.025,
+        color=(0.55, 0.38, 0.22),
+    )
+    for link in range(21):
+        body = world.add_body()
+        color = (0.62, 0.66, 0.72) if link < 18 else (0.15, 0.15, 0.15)
+        if link % 3 == 0:
+            world.add_shape_capsule(body, radius=0.05, half_height=0.06, color=color)
+        elif link % 3 == 1:
+            world.add_shape_cylinder(body, radius=0.045, half_height=0.05, color=color)
+        else:
+            world.add_shape_box(body, hx=0.03, hy=0.04, hz=0.05, color=color)
+    for half, color in ((0.02, (0.9, 0.9, 0.9)), (0.0375, (1.0, 0.0, 1.0))):
+        world.add_shape_box(world.add_body(), hx=half, hy=half, hz=half, color=color)
+    builder = newton.ModelBuilder()
+    builder.replicate(world, num_envs)
+    builder.add_ground_plane(height=-0.75, color=(0.3, 0.32, 0.35))
+    model = builder.finalize(device=device)
+    state = model.state()
+
+    bodies_per_world = 23
+    q = np.zeros((num_envs, bodies_per_world, 7), dtype=np.float32)
+    s = np.linspace(0.0, 1.0, 21)
+    # The chain arcs from the base up and over towards the table, jittered per world.
+    jitter = rng.normal(0.0, 0.03, (num_envs, 1, 3))
+    q[:, :21, 0] = 0.1 * np.sin(3.0 * s)
+    q[:, :21, 1] = 0.6 * s
+    q[:, :21, 2] = 0.7 * np.sin(np.pi * s) * (1.0 - 0.4 * s)
+    q[:, :21, :3] += jitter * s[None, :, None]
+    q[:, 21, :3] = [0.0, 0.7, 0.02]
+    q[:, 22, :3] = [0.0, 0.9, 0.0375]
+    q[:, 21:, :2] += rng.uniform(-0.1, 0.1, (num_envs, 2, 2))
+    quat = rng.normal(size=(num_envs, bodies_per_world, 4))
+    q[..., 3:] = quat / np.linalg.norm(quat, axis=-1, keepdims=True)
+    q[:, 21:, 3:] = [0.0, 0.0, 0.0, 1.0]
+    state.body_q.assign(q.reshape(-1, 7))
+    targets = np.tile([0.0, 0.55, 0.15], (num_envs, 1))
+    return model, state, targets + [0.8, -0.3, 0.5], targets
+
+
+def monopick_scene(
+    num_envs: int, device: wp.context.Device
+) -> tuple[newton.Model, newton.State, np.ndarray, np.ndarray]:
+    """The project's own scene (``monopick.scene.build_scene``) at its initial state, seen from above the table
+    like an eye-in-hand camera: camera positions and targets as for :func:`standin_scene`."""
+    try:
+        from monopick.scene import build_scene  # noqa: PLC0415
+    except ImportError as exc:
+        raise SystemExit(f"--scene monopick needs monopick.scene.build_scene: {exc}") from exc
+    model, _ = build_scene(num_envs, device=str(device))
+    state = model.state()
+    newton.eval_fk(model, model.joint_q, model.joint_qd, state)
+    targets = np.tile([0.0, 0.8, 0.0], (num_envs, 1))
+    return model, state, targets + [0.0, -0.25, 0.45], targets
+
+
+def camera_poses(eyes: np.ndarray, targets: np.ndarray, device: wp.context.Device) -> wp.array:
+    """One camera per world at ``eyes`` jittered by 5 cm, looking at ``targets``."""
+    rng = np.random.default_rng(1)
+    eyes = eyes + rng.normal(0.0, 0.05, eyes.shape)
+    return wp.array([_look_at(e, t) for e, t in zip(eyes, targets, strict=True)], dtype=wp.transform, device=device)
+
+
+def time_frames(frame: Callable[[], None], device: wp.context.Device, repeats: int, warmup: int) -> float:
+    """Median wall time of one frame [s] over ``repeats`` batches, each long enough to time reliably."""
+    for _ in range(warmup):
+        frame()
+    wp.synchronize_device(device)
+    start = time.perf_counter()
+    frame()
+    wp.synchronize_device(device)
+    batch = max(1, min(100, math.ceil(0.05 / max(time.perf_counter() - start, 1e-6))))
+    samples = []
+    for _ in range(repeats):
+        wp.synchronize_device(device)
+        start = time.perf_counter()
+        for _ in range(batch):
+            frame()
+        wp.synchronize_device(device)
+        samples.append((time.perf_counter() - start) / batch)
+    return statistics.median(samples)
+
+
+def bench(args: argparse.Namespace, num_envs: int, size: int, device: wp.context.Device) -> dict:
+    build = monopick_scene if args.scene == "monopick" else standin_scene
+    model, state, eyes, targets = build(num_envs, device)
+    poses = camera_poses(eyes, targets, device)
+    row = {"device": str(device), "scene": args.scene, "num_envs": num_envs, "size": size, "shadows": args.shadows}
+
+    camera = RayCastCamera.like_sensor_camera(model, size, size, args.fov, shadows=args.shadows)
+    rgb = wp.empty((num_envs, 3, size, size), dtype=wp.uint8, device=device)
+    seconds = time_frames(lambda: camera.render(state.body_q, poses, rgb), device, args.repeats, args.warmup)
+    row["slots_per_world"] = camera.slot_count / num_envs
+    row["ours_ms"] = 1e3 * seconds
+    row["ours_images_per_s"] = num_envs / seconds
+    row["ours_bytes_per_s"] = rgb.capacity / seconds
+
+    if not args.no_newton:
+        sensor = SensorCamera(model)
+        sensor.create_default_light(enable_shadows=args.shadows)
+        config = SensorCamera.RenderConfig(enable_shadows=args.shadows)
+        # Square images: the vertical field of view SensorCamera takes equals the horizontal one.
+        rays = SensorCamera.compute_camera_rays_pinhole(size, size, camera_fov=math.radians(args.fov), device=device)
+        color = sensor.allocate_image_color(num_envs, size, size)
+
+        def render_only() -> None:
+            sensor.update(state, poses, rays, color_image=color, render_config=config)
+
+        def refit_and_render() -> None:
+            model.bvh_refit_shapes(state)
+            render_only()
+
+        render_s = time_frames(render_only, device, args.repeats, args.warmup)
+        frame_s = time_frames(refit_and_render, device, args.repeats, args.warmup)
+        row["newton_ms"] = 1e3 * frame_s
+        row["newton_render_only_ms"] = 1e3 * render_s
+        row["newton_images_per_s"] = num_envs / frame_s
+        row["newton_bytes_per_s"] = color.capacity / frame_s
+        row["speedup"] = frame_s / seconds
+    return row
+
+
+def markdown(rows: list[dict]) -> str:
+    lines = [
+        "| device | N | size | ours ms | ours img/s | ours GB/s | Newton ms (refit+render) | Newton render ms "
+        "| Newton img/s | speed-up |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        newton_cols = (
+            f"{r['newton_ms']:.3f} | {r['newton_render_only_ms']:.3f} | {r['newton_images_per_s']:,.0f} | "
+            f"{r['speedup']:.2f}x"
+            if "newton_ms" in r
+            else "- | - | - | -"
+        )
+        lines.append(
+            f"| {r['device']} | {r['num_envs']} | {r['size']} | {r['ours_ms']:.3f} | {r['ours_images_per_s']:,.0f} | "
+            f"{r['ours_bytes_per_s'] / 1e9:.3f} | {newton_cols} |"
+        )
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--num-envs", type=int, nargs="+", default=[1, 4, 16], help="worlds (= views) per frame")
+    parser.add_argument("--sizes", type=int, nargs="+", default=[64], help="square image side [px]")
+    parser.add_argument("--fov", type=float, default=75.0, help="horizontal field of view [deg]")
+    parser.add_argument("--scene", choices=["standin", "monopick"], default="standin")
+    parser.add_argument("--shadows", action="store_true", help="cast shadow rays in both renderers")
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--warmup", type=int, default=2)
+    parser.add_argument("--no-newton", action="store_true", help="time RayCastCamera only")
+    parser.add_argument("--device", default=None, help="warp device; default cuda:0 if present, else cpu")
+    args = parser.parse_args()
+
+    wp.config.quiet = True
+    device = wp.get_device(args.device or ("cuda:0" if wp.get_cuda_device_count() > 0 else "cpu"))
+    rows = []
+    for size in args.sizes:
+        for num_envs in args.num_envs:
+            row = bench(args, num_envs, size, device)
+            print(json.dumps(row), flush=True)
+            rows.append(row)
+    print()
+    print(markdown(rows))
+
+
+if __name__ == "__main__":
+    main()
