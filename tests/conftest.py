@@ -11,7 +11,7 @@ wp.config.quiet = True
 
 @pytest.fixture
 def rng() -> np.random.Generator:
-    """Fresh random draws for every test run; the seed is printed (shown on failure) and MONOPICK_TEST_SEED replays it."""
+    """Fresh random draws every run; the seed is printed (shown on failure), MONOPICK_TEST_SEED replays it."""
     seed = int(os.environ.get("MONOPICK_TEST_SEED", np.random.SeedSequence().entropy % 2**32))
     print(f"rng seed {seed} (replay with MONOPICK_TEST_SEED={seed})")
     return np.random.default_rng(seed)

@@ -184,9 +184,15 @@ def test_num_minibatches_must_divide_batch() -> None:
 def test_argparse_round_trip() -> None:
     rng = fresh_rng()
     cfg = PPOConfig(
-        seed=int(rng.integers(1000)), obs_mode="state", network="fast", clip_value=False,
-        lr=float(rng.uniform(1e-5, 1e-3)), gamma=float(rng.uniform(0.9, 0.999)), horizon=int(rng.integers(1, 64)),
-        normalize_value=False, init_log_std=-0.7,
+        seed=int(rng.integers(1000)),
+        obs_mode="state",
+        network="fast",
+        clip_value=False,
+        lr=float(rng.uniform(1e-5, 1e-3)),
+        gamma=float(rng.uniform(0.9, 0.999)),
+        horizon=int(rng.integers(1, 64)),
+        normalize_value=False,
+        init_log_std=-0.7,
     )
     parser = add_config_arguments(argparse.ArgumentParser())
     assert config_from_args(parser.parse_args(config_to_argv(cfg))) == cfg
@@ -214,8 +220,15 @@ class PointReachEnv:
 
     action_dim = 7
 
-    def __init__(self, num_envs: int, max_steps: int = 20, image_size: int = 32, seed: int = 0,
-                 record: bool = False, device: str | torch.device = "cpu") -> None:
+    def __init__(
+        self,
+        num_envs: int,
+        max_steps: int = 20,
+        image_size: int = 32,
+        seed: int = 0,
+        record: bool = False,
+        device: str | torch.device = "cpu",
+    ) -> None:
         self.num_envs = num_envs
         self.device = torch.device(device)
         self.image_size = image_size
@@ -335,8 +348,13 @@ def test_first_minibatch_sees_the_collection_policy(obs_mode: str) -> None:
     actor loss is 0. The critic's prediction is the stored value in the *old* normaliser
     space; returns and the clip anchor (stored values) use the stats updated with the
     rollout's returns (rl_games order), so the critic loss must match that reference."""
-    cfg = PPOConfig(obs_mode=obs_mode, horizon=8, num_minibatches=1, mini_epochs=1,  # type: ignore[arg-type]
-                    seed=int(fresh_rng().integers(1000)))
+    cfg = PPOConfig(
+        obs_mode=obs_mode,
+        horizon=8,
+        num_minibatches=1,
+        mini_epochs=1,  # type: ignore[arg-type]
+        seed=int(fresh_rng().integers(1000)),
+    )
     env = PointReachEnv(6, max_steps=5)
     ppo = PPO.from_env(cfg, env)
     # give the input normaliser non-trivial statistics first

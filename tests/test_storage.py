@@ -75,8 +75,14 @@ def test_gae_matches_float64_loop(gamma: float, lam: float) -> None:
     term, trunc = torch.tensor(terminated), torch.tensor(truncated)
     storage = RolloutStorage(T, N, {"state": ((2,), torch.float32)}, action_dim=3)
     for t in range(T):
-        storage.add({"state": torch.zeros(N, 2)}, torch.zeros(N, 3), torch.zeros(N), f32(values[t]),
-                    torch.zeros(N, 3), torch.ones(N, 3))
+        storage.add(
+            {"state": torch.zeros(N, 2)},
+            torch.zeros(N, 3),
+            torch.zeros(N),
+            f32(values[t]),
+            torch.zeros(N, 3),
+            torch.ones(N, 3),
+        )
         r = bootstrap_timeouts(f32(rewards[t]), f32(values[t]), term[t], trunc[t], gamma)
         storage.add_outcome(r, term[t] | trunc[t])
     storage.compute_returns(f32(last), gamma, lam)
@@ -119,9 +125,14 @@ def _filled_storage(T: int, N: int, A: int = 2) -> RolloutStorage:
         rgb[:, 0] = (idx % 256).to(torch.uint8)[:, None, None]
         rgb[:, 1] = (idx // 256).to(torch.uint8)[:, None, None]
         rgb[:, 2] = 7
-        s.add({"rgb": rgb, "cpe": idx[:, None].expand(N, 3), "ignored": torch.zeros(N)},
-              idx[:, None].expand(N, A), -idx, 2 * idx, 3 * idx[:, None].expand(N, A),
-              torch.full((N, A), 0.5))
+        s.add(
+            {"rgb": rgb, "cpe": idx[:, None].expand(N, 3), "ignored": torch.zeros(N)},
+            idx[:, None].expand(N, A),
+            -idx,
+            2 * idx,
+            3 * idx[:, None].expand(N, A),
+            torch.full((N, A), 0.5),
+        )
         s.add_outcome(idx + 0.25, torch.zeros(N, dtype=torch.bool))
     s.advantages.copy_(torch.arange(T * N, dtype=torch.float32).reshape(T, N) * 5)
     s.returns.copy_(torch.arange(T * N, dtype=torch.float32).reshape(T, N) * 7)
@@ -169,18 +180,36 @@ def test_storage_errors() -> None:
     with pytest.raises(ValueError, match=r"2\*3 = 6"):
         next(s.minibatches(4))
     with pytest.raises(KeyError, match="cpe"):
-        s.add({"state": torch.zeros(3, 3)}, torch.zeros(3, 1), torch.zeros(3), torch.zeros(3),
-              torch.zeros(3, 1), torch.ones(3, 1))
+        s.add(
+            {"state": torch.zeros(3, 3)},
+            torch.zeros(3, 1),
+            torch.zeros(3),
+            torch.zeros(3),
+            torch.zeros(3, 1),
+            torch.ones(3, 1),
+        )
     with pytest.raises(RuntimeError):
         s.add_outcome(torch.zeros(3), torch.zeros(3, dtype=torch.bool))
     for _ in range(2):
-        s.add({"cpe": torch.zeros(3, 3)}, torch.zeros(3, 1), torch.zeros(3), torch.zeros(3),
-              torch.zeros(3, 1), torch.ones(3, 1))
+        s.add(
+            {"cpe": torch.zeros(3, 3)},
+            torch.zeros(3, 1),
+            torch.zeros(3),
+            torch.zeros(3),
+            torch.zeros(3, 1),
+            torch.ones(3, 1),
+        )
         s.add_outcome(torch.zeros(3), torch.zeros(3, dtype=torch.bool))
     assert s.full
     with pytest.raises(IndexError):
-        s.add({"cpe": torch.zeros(3, 3)}, torch.zeros(3, 1), torch.zeros(3), torch.zeros(3),
-              torch.zeros(3, 1), torch.ones(3, 1))
+        s.add(
+            {"cpe": torch.zeros(3, 3)},
+            torch.zeros(3, 1),
+            torch.zeros(3),
+            torch.zeros(3),
+            torch.zeros(3, 1),
+            torch.ones(3, 1),
+        )
 
 
 # ---------------------------------------------------------------- normaliser

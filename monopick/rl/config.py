@@ -132,9 +132,7 @@ class PPOConfig:
         if self.lr <= 0:
             raise ConfigError(f"lr must be > 0, got {self.lr}")
         if self.kl_threshold <= 0 or self.lr_factor <= 1.0:
-            raise ConfigError(
-                f"need kl_threshold > 0 and lr_factor > 1, got {self.kl_threshold}, {self.lr_factor}"
-            )
+            raise ConfigError(f"need kl_threshold > 0 and lr_factor > 1, got {self.kl_threshold}, {self.lr_factor}")
         if self.clip <= 0:
             raise ConfigError(f"clip must be > 0, got {self.clip}")
         if self.asymmetric_critic and self.obs_mode != "pixels":
@@ -263,23 +261,28 @@ def add_config_arguments(
         text = f"{helps[f.name]} (default: {default!r})"
         if typ is bool:
             group.add_argument(
-                _flag(f.name, prefix), dest=dest, action=argparse.BooleanOptionalAction,
-                default=default, help=text,
+                _flag(f.name, prefix),
+                dest=dest,
+                action=argparse.BooleanOptionalAction,
+                default=default,
+                help=text,
             )
         else:
             group.add_argument(
-                _flag(f.name, prefix), dest=dest, type=typ, default=default,
-                choices=_literal_choices(hint), help=text, metavar=typ.__name__.upper(),
+                _flag(f.name, prefix),
+                dest=dest,
+                type=typ,
+                default=default,
+                choices=_literal_choices(hint),
+                help=text,
+                metavar=typ.__name__.upper(),
             )
     return parser
 
 
 def config_from_args(args: argparse.Namespace, prefix: str = "") -> PPOConfig:
     """Build a :class:`PPOConfig` from a namespace produced by :func:`add_config_arguments`."""
-    values = {
-        f.name: getattr(args, (prefix + f.name).replace("-", "_"))
-        for f in dataclasses.fields(PPOConfig)
-    }
+    values = {f.name: getattr(args, (prefix + f.name).replace("-", "_")) for f in dataclasses.fields(PPOConfig)}
     return PPOConfig(**values)
 
 

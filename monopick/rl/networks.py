@@ -229,9 +229,7 @@ class ActorCritic(nn.Module):
 
         lowdim = {"cpe": cpe_dim, "state": state_dim}
         self.normalizers = nn.ModuleDict(
-            {k: RunningMeanStd((int(lowdim[k]),)) for k in self.obs_keys if k != "rgb"}
-            if cfg.normalize_input
-            else {}
+            {k: RunningMeanStd((int(lowdim[k]),)) for k in self.obs_keys if k != "rgb"} if cfg.normalize_input else {}
         )
         self._init_weights(cfg.seed)
         if cfg.channels_last:

@@ -83,9 +83,7 @@ def gaussian_entropy(log_std: torch.Tensor) -> torch.Tensor:
     return (0.5 + _HALF_LOG_2PI + log_std).sum(-1)
 
 
-def gaussian_kl(
-    mu_old: torch.Tensor, sigma_old: torch.Tensor, mu: torch.Tensor, sigma: torch.Tensor
-) -> torch.Tensor:
+def gaussian_kl(mu_old: torch.Tensor, sigma_old: torch.Tensor, mu: torch.Tensor, sigma: torch.Tensor) -> torch.Tensor:
     """KL(N(mu_old, sigma_old) || N(mu, sigma)) summed over the last dim: (B, A) -> (B,)."""
     return (
         torch.log(sigma / sigma_old) + (sigma_old.square() + (mu_old - mu).square()) / (2.0 * sigma.square()) - 0.5
@@ -302,8 +300,16 @@ class PPO:
             if cfg.lr_schedule == "adaptive":
                 self._lr.copy_(adaptive_lr(self._lr, kl, cfg.kl_threshold, cfg.lr_factor, cfg.lr_min, cfg.lr_max))
             return torch.stack(
-                [a_loss.detach(), c_loss.detach(), entropy.detach(), kl, clip_frac, b_loss.detach(),
-                 grad_norm.to(kl.dtype), ratio.detach().mean()]
+                [
+                    a_loss.detach(),
+                    c_loss.detach(),
+                    entropy.detach(),
+                    kl,
+                    clip_frac,
+                    b_loss.detach(),
+                    grad_norm.to(kl.dtype),
+                    ratio.detach().mean(),
+                ]
             )
 
     def update(self, storage: RolloutStorage) -> dict[str, float]:

@@ -223,9 +223,11 @@ class RolloutStorage:
         size = total // num_minibatches
         perm = torch.randperm(total, generator=generator, device=self.device)
         flat_obs = {k: self.flat(v) for k, v in self.obs.items()}
-        flat = [self.flat(x) for x in (self.actions, self.log_probs, self.values, self.returns,
-                                       self.advantages, self.mu, self.sigma)]
+        flat = [
+            self.flat(x)
+            for x in (self.actions, self.log_probs, self.values, self.returns, self.advantages, self.mu, self.sigma)
+        ]
         for i in range(num_minibatches):
-            idx = perm[i * size:(i + 1) * size]
+            idx = perm[i * size : (i + 1) * size]
             a, lp, v, r, adv, mu, sg = (x[idx] for x in flat)
             yield Minibatch({k: o[idx] for k, o in flat_obs.items()}, a, lp, v, r, adv, mu, sg, idx)
