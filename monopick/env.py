@@ -398,6 +398,47 @@ class PickPlaceEnv:
         return self._steps
 
     # ----------------------------------------------------------------------------------------------------------
+    # checkpoints
+
+    def _stateful_arrays(self) -> dict[str, wp.array]:
+        """Every device array the next step reads: Newton state and targets, episode bookkeeping, observations and
+        the solver's own data (warm starts included), by name."""
+        arrays = {f"state.{k}": getattr(self.state, k) for k in ("joint_q", "joint_qd", "body_q", "body_qd")}
+        arrays.update({f"control.{k}": getattr(self.control, k) for k in ("joint_target_q", "joint_target_qd")})
+        arrays.update({f"env.{k}": v for k, v in self._wp.items()})
+
+        def collect(prefix: str, obj: object, depth: int = 0) -> None:
+            for key, value in vars(obj).items():
+                if isinstance(value, wp.array):
+                    arrays[f"{prefix}.{key}"] = value
+                elif depth < 2 and hasattr(value, "__dict__") and type(value).__module__.startswith("mujoco_warp"):
+                    collect(f"{prefix}.{key}", value, depth + 1)
+
+        collect("solver", self.solver.mjw_data)
+        return arrays
+
+    def state_dict(self) -> dict[str, np.ndarray]:
+        """Host copies of everything the next step depends on: loading it into an env of the same config continues
+        the run exactly (same observations, rewards and resets). For checkpoints, not for the step loop."""
+        return {name: array.numpy().copy() for name, array in self._stateful_arrays().items()}
+
+    def load_state_dict(self, state: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
+        """Restore :meth:`state_dict` output and return the observation it holds (as :meth:`reset` would)."""
+        arrays = self._stateful_arrays()
+        missing = sorted(set(arrays) - set(state))
+        if missing:
+            raise ValueError(f"environment state lacks {missing[:5]}{'...' if len(missing) > 5 else ''}")
+        for name, array in arrays.items():
+            if tuple(state[name].shape) != tuple(array.numpy().shape):
+                raise ValueError(
+                    f"environment state {name} has shape {state[name].shape}, this env {array.numpy().shape}: "
+                    "was it saved with another num_envs or image_size?"
+                )
+            array.assign(state[name])
+        self._needs_reset = False
+        return self.obs
+
+    # ----------------------------------------------------------------------------------------------------------
     # helpers for tools and tests
 
     def body_positions(self) -> np.ndarray:

@@ -40,9 +40,31 @@ class EpisodeStats:
         self.episode_length = torch.zeros(num_envs, dtype=torch.float64, device=self.device)
         # episodes, sum of returns, sum of lengths, successes, sum of step rewards, steps
         self._sums = torch.zeros(6, dtype=torch.float64, device=self.device)
+        self._extra = {
+            name: torch.zeros((), dtype=torch.float64, device=self.device) for name in self.FLAGS + self.TERMS
+        }
 
-    def update(self, reward: torch.Tensor, terminated: torch.Tensor, truncated: torch.Tensor) -> None:
-        """Account one step: reward float (N,), terminated / truncated bool (N,)."""
+    FLAGS = ("grasped", "lifted_aligned", "stacked")
+    """Per-episode phase flags of ``info`` averaged over finished episodes (``*_rate``)."""
+    TERMS = ("r_dis", "r_lif", "r_ali", "r_sta")
+    """Per-step reward terms of ``info`` averaged over steps."""
+
+    def update(
+        self,
+        reward: torch.Tensor,
+        terminated: torch.Tensor,
+        truncated: torch.Tensor,
+        info: Mapping[str, torch.Tensor] | None = None,
+    ) -> None:
+        """Account one step: reward float (N,), terminated / truncated bool (N,); ``info`` entries named in
+        :attr:`FLAGS` / :attr:`TERMS`, where present, feed the rates and term means."""
+        done_now = (terminated | truncated).to(torch.float64)
+        for name in self.FLAGS:
+            if info is not None and name in info:
+                self._extra[name] += (info[name].to(torch.float64) * done_now).sum()
+        for name in self.TERMS:
+            if info is not None and name in info:
+                self._extra[name] += info[name].to(torch.float64).sum()
         r = reward.to(torch.float64)
         self.episode_return += r
         self.episode_length += 1.0
@@ -65,17 +87,27 @@ class EpisodeStats:
         """Means since the last pop (one host sync) and reset the sums.
 
         Keys: episodes, episode_return, episode_length, success_rate (NaN without
-        finished episodes), reward_mean (mean per-step reward)."""
-        n, ret, length, succ, rsum, steps = self._sums.tolist()
+        finished episodes), reward_mean (mean per-step reward), ``<flag>_rate`` for each
+        of :attr:`FLAGS` and the per-step mean of each of :attr:`TERMS`."""
+        extra = torch.stack([self._extra[k] for k in self.FLAGS + self.TERMS])
+        values = torch.cat([self._sums, extra]).tolist()
+        n, ret, length, succ, rsum, steps = values[:6]
+        flags = values[6 : 6 + len(self.FLAGS)]
+        terms = values[6 + len(self.FLAGS) :]
         self._sums.zero_()
+        for value in self._extra.values():
+            value.zero_()
         nan = float("nan")
-        return {
+        out = {
             "episodes": n,
             "episode_return": ret / n if n else nan,
             "episode_length": length / n if n else nan,
             "success_rate": succ / n if n else nan,
             "reward_mean": rsum / steps if steps else nan,
         }
+        out.update({f"{k}_rate": (v / n if n else nan) for k, v in zip(self.FLAGS, flags, strict=True)})
+        out.update({k: (v / steps if steps else nan) for k, v in zip(self.TERMS, terms, strict=True)})
+        return out
 
 
 def collect_rollout(
@@ -93,11 +125,11 @@ def collect_rollout(
     for _ in range(storage.num_steps):
         out = ppo.act(obs)
         storage.add(obs, out.actions, out.log_prob, out.value, out.mu, out.sigma)
-        obs, reward, terminated, truncated, _info = env.step(out.actions.clamp(-1.0, 1.0))
+        obs, reward, terminated, truncated, info = env.step(out.actions.clamp(-1.0, 1.0))
         terminated = terminated.bool()
         truncated = truncated.bool()
         if stats is not None:
-            stats.update(reward, terminated, truncated)
+            stats.update(reward, terminated, truncated, info)
         if cfg.value_bootstrap:
             reward = bootstrap_timeouts(reward, out.value, terminated, truncated, cfg.gamma)
         storage.add_outcome(reward, terminated | truncated)
