@@ -150,6 +150,7 @@ def _add_env_arguments(parser: argparse.ArgumentParser) -> None:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="monopick", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
+    sub.add_parser("train", help="PPO training (see monopick train --help)", add_help=False)
     demo = sub.add_parser("demo", help="run one episode per env with a built-in policy, count successes, save mosaics")
     demo.add_argument("--policy", choices=POLICIES, default="expert")
     demo.add_argument("--num-envs", type=int, default=16)
@@ -177,6 +178,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["train"]:
+        from .train import main as train_main
+
+        return train_main(argv[1:])
     args = build_parser().parse_args(argv)
     try:
         if args.command == "eval":

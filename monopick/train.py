@@ -1,0 +1,320 @@
+"""``monopick train``: PPO on the pick-and-stack environment, with presets, logs, checkpoints, resume and plots.
+
+A run lives in one folder (``--out``, default ``runs/<preset>``)::
+
+    metrics.csv          one row per iteration, columns :data:`CSV_COLUMNS` (fixed names)
+    tb/                  the same scalars for TensorBoard
+    checkpoint.pt        the latest checkpoint: learner, environment state and run state (exact resume)
+    policy.pt            the final policy alone (networks, normalisers, configs): small, for ``monopick eval``
+    reward.png, losses.png   the paper's Figures 5 and 6 for this run
+
+Checkpoints are written atomically (temporary file, then rename) every ``--checkpoint-every`` iterations, at the
+end, and on Ctrl-C. ``--resume`` continues from ``checkpoint.pt`` exactly: the next iteration is the one an
+uninterrupted run would have made.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import math
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import torch
+from tqdm import tqdm
+
+from .config import EnvConfig
+from .rl.config import ConfigError, PPOConfig, add_config_arguments, apply_overrides, config_from_args
+
+CHECKPOINT_FORMAT = "monopick-checkpoint-1"
+POLICY_FORMAT = "monopick-policy-1"
+CSV_COLUMNS = (
+    "iteration", "env_steps", "wall_s", "steps_per_s", "episode_reward", "episode_length",
+    "grasp_rate", "lift_align_rate", "stack_rate", "r_dis", "r_lif", "r_ali", "r_sta",
+    "actor_loss", "critic_loss", "kl", "clip_fraction", "entropy", "lr",
+)  # fmt: skip
+_FROM_RUNNER = {
+    "episode_reward": "episode/episode_return",
+    "episode_length": "episode/episode_length",
+    "grasp_rate": "episode/grasped_rate",
+    "lift_align_rate": "episode/lifted_aligned_rate",
+    "stack_rate": "episode/stacked_rate",
+    "r_dis": "episode/r_dis",
+    "r_lif": "episode/r_lif",
+    "r_ali": "episode/r_ali",
+    "r_sta": "episode/r_sta",
+    "steps_per_s": "time/steps_per_s",
+}
+
+PRESETS: dict[str, dict[str, Any]] = {
+    "cpu-smoke": {
+        "doc": "a few iterations of the pixel policy on 4 CPU envs: checks the whole pipeline in about a minute",
+        "env": {"num_envs": 4, "image_size": 32, "episode_length": 64, "device": "cpu"},
+        "ppo": {"horizon": 8, "num_minibatches": 2, "mini_epochs": 2},
+        "iterations": 3,
+    },
+    "cpu-state": {
+        "doc": "the privileged MLP baseline on 8 CPU envs",
+        "env": {"num_envs": 8, "image_size": 8, "device": "cpu"},
+        "ppo": {"obs_mode": "state", "horizon": 16, "num_minibatches": 2},
+        "iterations": 50,
+    },
+    "gpu": {
+        "doc": "the pixel policy (paper's network) on 4096 GPU envs, 64x64",
+        "env": {"num_envs": 4096, "image_size": 64},
+        "ppo": {"obs_mode": "pixels", "network": "paper"},
+        "iterations": 2000,
+    },
+    "gpu-state": {
+        "doc": "the privileged MLP baseline on 4096 GPU envs",
+        "env": {"num_envs": 4096, "image_size": 8},
+        "ppo": {"obs_mode": "state"},
+        "iterations": 1000,
+    },
+}
+
+
+def _atomic_save(obj: Any, path: Path) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(obj, tmp)
+    os.replace(tmp, path)
+
+
+def _env_config_dict(cfg: EnvConfig) -> dict:
+    return {f.name: getattr(cfg, f.name) for f in dataclasses.fields(cfg) if f.name != "scene"}
+
+
+def load_checkpoint(path: str | Path, kind: str = CHECKPOINT_FORMAT) -> dict:
+    """Read a checkpoint or policy file, with errors that say what is wrong with it."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no checkpoint at {path}")
+    try:
+        data = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as error:  # torch raises many types for a damaged file
+        raise ValueError(f"{path} is not a readable checkpoint ({type(error).__name__}: {error})") from error
+    formats = (CHECKPOINT_FORMAT, POLICY_FORMAT) if kind == POLICY_FORMAT else (CHECKPOINT_FORMAT,)
+    if not isinstance(data, dict) or data.get("format") not in formats:
+        raise ValueError(f"{path} is not a monopick {kind} file")
+    return data
+
+
+class MetricLog:
+    """CSV (fixed columns) and, when tensorboard is installed, TensorBoard scalars."""
+
+    def __init__(self, folder: Path, resume: bool) -> None:
+        self.path = folder / "metrics.csv"
+        keep = resume and self.path.is_file()
+        self.file = self.path.open("a" if keep else "w", newline="")
+        self.writer = csv.DictWriter(self.file, fieldnames=CSV_COLUMNS)
+        if not keep:
+            self.writer.writeheader()
+        try:
+            from torch.utils.tensorboard import SummaryWriter
+
+            self.tb = SummaryWriter(str(folder / "tb"))
+        except ImportError:
+            self.tb = None
+
+    def write(self, row: dict) -> None:
+        self.writer.writerow(row)
+        self.file.flush()
+        if self.tb is not None:
+            for key in CSV_COLUMNS[2:]:
+                if isinstance(row[key], float) and math.isfinite(row[key]):
+                    self.tb.add_scalar(key, row[key], row["env_steps"])
+
+    def close(self) -> None:
+        self.file.close()
+        if self.tb is not None:
+            self.tb.close()
+
+
+def plot_run(folder: Path) -> list[Path]:
+    """Reward and actor / critic loss over training from ``metrics.csv`` (the paper's Figures 5 and 6)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    with (folder / "metrics.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    if not rows:
+        return []
+    steps = [float(r["env_steps"]) for r in rows]
+
+    def column(name: str) -> list[float]:
+        return [float(r[name]) if r[name] not in ("", "nan") else math.nan for r in rows]
+
+    written = []
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    ax.plot(steps, column("episode_reward"), label="episode reward")
+    ax.set_xlabel("env steps")
+    ax.set_ylabel("mean episode reward")
+    twin = ax.twinx()
+    for name in ("grasp_rate", "lift_align_rate", "stack_rate"):
+        twin.plot(steps, column(name), "--", label=name.replace("_rate", ""))
+    twin.set_ylabel("success rate")
+    twin.set_ylim(0, 1)
+    fig.legend(loc="upper left", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(folder / "reward.png", dpi=120)
+    written.append(folder / "reward.png")
+    fig, axes = plt.subplots(1, 2, figsize=(8, 3.2))
+    for ax, name in zip(axes, ("actor_loss", "critic_loss"), strict=True):
+        ax.plot(steps, column(name))
+        ax.set_title(name.replace("_", " "))
+        ax.set_xlabel("env steps")
+    fig.tight_layout()
+    fig.savefig(folder / "losses.png", dpi=120)
+    written.append(folder / "losses.png")
+    plt.close("all")
+    return written
+
+
+def build_parser(ppo_defaults: PPOConfig | None = None) -> argparse.ArgumentParser:
+    """The ``monopick train`` flags; PPO flags (``--ppo-*``) default to ``ppo_defaults`` (a preset's)."""
+    parser = argparse.ArgumentParser(
+        prog="monopick train",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    presets = ", ".join(f"{k} ({v['doc']})" for k, v in PRESETS.items())
+    parser.add_argument("--preset", default="cpu-smoke", help=f"one of: {presets}")
+    parser.add_argument("--iterations", type=int, default=None, help="PPO iterations (default: the preset's)")
+    parser.add_argument("--num-envs", type=int, default=None)
+    parser.add_argument("--image-size", type=int, default=None)
+    parser.add_argument("--device", default=None)
+    parser.add_argument("--renderer", default=None, choices=("warp", "newton"))
+    parser.add_argument("--out", default=None, help="run folder (default runs/<preset>)")
+    parser.add_argument("--checkpoint-every", type=int, default=50, help="iterations between checkpoints")
+    parser.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint.pt")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_config_arguments(parser, defaults=ppo_defaults, prefix="ppo-")
+    return parser
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    """Parse in two passes so the PPO flags default to the chosen preset's values."""
+    first = argparse.ArgumentParser(add_help=False)
+    first.add_argument("--preset", default="cpu-smoke")
+    preset = first.parse_known_args(argv)[0].preset
+    if preset not in PRESETS:
+        raise ValueError(f"unknown preset {preset!r}; choose one of {tuple(PRESETS)}")
+    return build_parser(apply_overrides(PPOConfig(), PRESETS[preset]["ppo"])).parse_args(argv)
+
+
+def _configs(args: argparse.Namespace) -> tuple[EnvConfig, PPOConfig, int]:
+    preset = PRESETS[args.preset]
+    env_settings = dict(preset["env"])
+    for name in ("num_envs", "image_size", "device", "renderer"):
+        if getattr(args, name) is not None:
+            env_settings[name] = getattr(args, name)
+    env_cfg = EnvConfig(**env_settings)
+    env_cfg.validate()
+    ppo_cfg = config_from_args(args, prefix="ppo-")
+    ppo_cfg.minibatch_size(env_cfg.num_envs)  # raises when the minibatches do not divide the batch
+    iterations = args.iterations if args.iterations is not None else preset["iterations"]
+    if iterations < 1 or args.checkpoint_every < 1:
+        raise ValueError("--iterations and --checkpoint-every must be >= 1")
+    return env_cfg, ppo_cfg, iterations
+
+
+def train(argv: list[str] | None = None) -> Path:
+    """Run ``monopick train`` with ``argv``; returns the run folder."""
+    args = parse_args(argv)
+    out = Path(args.out or f"runs/{args.preset}")
+    checkpoint_path = out / "checkpoint.pt"
+    resumed = load_checkpoint(checkpoint_path) if args.resume else None
+    if resumed is not None:
+        env_cfg = EnvConfig(**resumed["env_config"])
+        ppo_cfg = PPOConfig(**resumed["ppo_config"])
+        iterations = args.iterations if args.iterations is not None else resumed["iterations"]
+    else:
+        env_cfg, ppo_cfg, iterations = _configs(args)
+        if checkpoint_path.exists():
+            raise ValueError(f"{out} already holds a run: pass --resume to continue it or choose another --out")
+    out.mkdir(parents=True, exist_ok=True)
+
+    from .env import PickPlaceEnv
+    from .rl.ppo import PPO
+    from .rl.runner import Runner
+
+    torch.manual_seed(ppo_cfg.seed)
+    env = PickPlaceEnv(env_cfg)
+    ppo = PPO.from_env(ppo_cfg, env)
+    runner = Runner(env, ppo)
+    start_iteration, wall_offset = 0, 0.0
+    if resumed is not None:
+        ppo.load_state_dict(resumed["ppo"])
+        runner.obs = env.load_state_dict(resumed["env_state"])
+        runner.env_steps = resumed["env_steps"]
+        start_iteration, wall_offset = resumed["iteration"], resumed["wall_s"]
+    log = MetricLog(out, resume=resumed is not None)
+    started = time.perf_counter() - wall_offset
+
+    def save(iteration: int) -> None:
+        _atomic_save(
+            {
+                "format": CHECKPOINT_FORMAT,
+                "iteration": iteration,
+                "iterations": iterations,
+                "env_steps": runner.env_steps,
+                "wall_s": time.perf_counter() - started,
+                "env_config": _env_config_dict(env_cfg),
+                "ppo_config": ppo_cfg.to_dict(),
+                "ppo": ppo.state_dict(),
+                "env_state": env.state_dict(),
+            },
+            checkpoint_path,
+        )
+
+    progress = tqdm(range(start_iteration, iterations), desc=f"train {args.preset}", disable=args.quiet)
+    iteration = start_iteration
+    try:
+        for iteration in progress:
+            metrics = runner.train_iteration()
+            row = {"iteration": iteration + 1, "env_steps": runner.env_steps, "wall_s": time.perf_counter() - started}
+            row.update({k: float(metrics.get(_FROM_RUNNER.get(k, k), math.nan)) for k in CSV_COLUMNS[3:]})
+            log.write(row)
+            progress.set_postfix(
+                sps=f"{row['steps_per_s']:.0f}", reward=f"{row['episode_reward']:.1f}", stack=f"{row['stack_rate']:.2f}"
+            )
+            if (iteration + 1) % args.checkpoint_every == 0:
+                save(iteration + 1)
+        iteration = iterations
+    except KeyboardInterrupt:
+        save(iteration)
+        log.close()
+        print(f"\ninterrupted: checkpoint saved at iteration {iteration} in {checkpoint_path}; --resume continues")
+        raise SystemExit(130) from None
+    save(iteration)
+    _atomic_save(
+        {
+            "format": POLICY_FORMAT,
+            "env_config": _env_config_dict(env_cfg),
+            "ppo_config": ppo_cfg.to_dict(),
+            "model": ppo.model.state_dict(),
+            "iteration": iteration,
+            "env_steps": runner.env_steps,
+        },
+        out / "policy.pt",
+    )
+    log.close()
+    plots = plot_run(out)
+    print(f"done: {iteration} iterations, {runner.env_steps} env steps; {out} ({', '.join(p.name for p in plots)})")
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    try:
+        train(argv)
+    except (ValueError, TypeError, FileNotFoundError, ConfigError) as error:
+        print(f"monopick train: error: {error}", file=sys.stderr)
+        return 2
+    return 0

@@ -1,0 +1,61 @@
+"""The training CLI: exact kill-and-resume, logs, checkpoints, plots, and clear errors for bad input."""
+
+import csv
+
+import pytest
+import torch
+
+from monopick.train import CSV_COLUMNS, load_checkpoint, main, train
+
+SMOKE = ["--preset", "cpu-smoke", "--quiet", "--num-envs", "2", "--image-size", "32"]
+
+
+def rows(folder):
+    with (folder / "metrics.csv").open() as f:
+        return list(csv.DictReader(f))
+
+
+def test_resume_continues_exactly_like_an_uninterrupted_run(tmp_path):
+    straight = train([*SMOKE, "--iterations", "4", "--out", str(tmp_path / "a")])
+    train([*SMOKE, "--iterations", "2", "--out", str(tmp_path / "b")])
+    resumed = train([*SMOKE, "--iterations", "4", "--out", str(tmp_path / "b"), "--resume"])
+    a, b = rows(straight), rows(resumed)
+    assert [r["iteration"] for r in b] == ["1", "2", "3", "4"] and list(a[0]) == list(CSV_COLUMNS)
+    for ra, rb in zip(a, b, strict=True):
+        for key in ("env_steps", "actor_loss", "critic_loss", "kl", "entropy", "lr", "r_dis"):
+            assert ra[key] == rb[key], (ra["iteration"], key)
+    pa = load_checkpoint(straight / "checkpoint.pt")["ppo"]["model"]
+    pb = load_checkpoint(resumed / "checkpoint.pt")["ppo"]["model"]
+    assert all(torch.equal(pa[k], pb[k]) for k in pa)
+    assert (resumed / "reward.png").stat().st_size > 0 and (resumed / "losses.png").stat().st_size > 0
+    assert (resumed / "policy.pt").is_file()
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--preset", "nope"], "unknown preset"),
+        ([*SMOKE, "--ppo-num-minibatches", "3"], "must divide"),
+        ([*SMOKE, "--num-envs", "0"], "num_envs"),
+        ([*SMOKE, "--iterations", "0"], "iterations"),
+    ],
+)
+def test_bad_runs_fail_before_training(tmp_path, capsys, argv, message):
+    assert main([*argv, "--out", str(tmp_path / "run")]) == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "run" / "checkpoint.pt").exists()
+
+
+def test_missing_or_corrupt_checkpoints_are_named(tmp_path, capsys):
+    assert main([*SMOKE, "--out", str(tmp_path / "none"), "--resume"]) == 2
+    assert "no checkpoint" in capsys.readouterr().err
+    (tmp_path / "bad").mkdir()
+    (tmp_path / "bad" / "checkpoint.pt").write_bytes(b"not a checkpoint")
+    assert main([*SMOKE, "--out", str(tmp_path / "bad"), "--resume"]) == 2
+    assert "not a readable checkpoint" in capsys.readouterr().err
+
+
+def test_an_existing_run_is_not_overwritten(tmp_path, capsys):
+    train([*SMOKE, "--iterations", "1", "--out", str(tmp_path / "run")])
+    assert main([*SMOKE, "--iterations", "1", "--out", str(tmp_path / "run")]) == 2
+    assert "already holds a run" in capsys.readouterr().err
