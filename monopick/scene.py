@@ -44,7 +44,8 @@ def robot_urdf_path() -> str:
 
 @dataclass(frozen=True)
 class SceneSpec:
-    """Geometry, materials and drive gains of one world. Lengths in m, masses in kg, colours linear RGB in [0, 1]."""
+    """Geometry, materials and drive gains of one world. Lengths in m, masses in kg, colours sRGB in [0, 1] (Newton's
+    convention: both renderers linearise them for shading)."""
 
     table_size: float = 0.8
     """Side of the square table top."""

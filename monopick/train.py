@@ -4,6 +4,7 @@ A run lives in one folder (``--out``, default ``runs/<preset>``)::
 
     metrics.csv          one row per iteration, columns :data:`CSV_COLUMNS` (fixed names)
     tb/                  the same scalars for TensorBoard
+    watch/               with ``--watch EVERY``: a mosaic of every env's camera every EVERY steps
     checkpoint.pt        the latest checkpoint: learner, environment state and run state (exact resume)
     policy.pt            the final policy alone (networks, normalisers, configs): small, for ``monopick eval``
     reward.png, losses.png   the paper's Figures 5 and 6 for this run
@@ -30,6 +31,7 @@ from tqdm import tqdm
 
 from .config import EnvConfig
 from .rl.config import ConfigError, PPOConfig, add_config_arguments, apply_overrides, config_from_args
+from .viz import mosaic, save_png
 
 CHECKPOINT_FORMAT = "monopick-checkpoint-1"
 POLICY_FORMAT = "monopick-policy-1"
@@ -195,6 +197,9 @@ def build_parser(ppo_defaults: PPOConfig | None = None) -> argparse.ArgumentPars
     parser.add_argument("--checkpoint-every", type=int, default=50, help="iterations between checkpoints")
     parser.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint.pt")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument(
+        "--watch", type=int, default=0, metavar="EVERY", help="write the mosaic of every env's camera every EVERY steps"
+    )
     add_config_arguments(parser, defaults=ppo_defaults, prefix="ppo-")
     return parser
 
@@ -287,6 +292,9 @@ def train(argv: list[str] | None = None) -> Path:
             )
             if (iteration + 1) % args.checkpoint_every == 0:
                 save(iteration + 1)
+            steps_done = runner.env_steps // env.num_envs
+            if args.watch and steps_done // args.watch > (steps_done - ppo_cfg.horizon) // args.watch:
+                save_png(mosaic(runner.obs["rgb"]), out / "watch" / f"mosaic_{steps_done:07d}.png", scale=2)
         iteration = iterations
     except KeyboardInterrupt:
         save(iteration)
