@@ -14,25 +14,8 @@ from tqdm import tqdm
 from .config import EnvConfig
 from .env import PickPlaceEnv
 from .evaluate import PAPER_ROWS, markdown_table, run_episodes
-from .expert import ScriptedExpert
+from .policy import BUILT_IN, make_policy
 from .viz import mosaic, save_png
-
-POLICIES = ("expert", "random", "zero")
-
-
-def _make_policy(name: str, env: PickPlaceEnv, seed: int):
-    """A built-in policy by name, or a trained one from a checkpoint path."""
-    if name not in POLICIES:
-        path = Path(name)
-        if not path.is_file():
-            raise ValueError(f"--policy {name!r} is neither one of {POLICIES} nor an existing checkpoint file")
-        raise ValueError(f"--policy {name!r}: loading trained checkpoints is not available yet")
-    if name == "expert":
-        return ScriptedExpert(env)
-    generator = torch.Generator(device=env.device).manual_seed(seed)
-    if name == "random":
-        return lambda obs: torch.rand(env.num_envs, 7, generator=generator, device=env.device) * 2.0 - 1.0
-    return lambda obs: torch.zeros(env.num_envs, 7, device=env.device)
 
 
 def run_demo(args: argparse.Namespace) -> dict:
@@ -48,7 +31,7 @@ def run_demo(args: argparse.Namespace) -> dict:
     out = Path(args.out)
     start = time.perf_counter()
     env = PickPlaceEnv(cfg)
-    policy = _make_policy(args.policy, env, args.seed)
+    policy = make_policy(args.policy, env, args.seed)
     obs = env.reset()
     n = env.num_envs
     finished = torch.zeros(n, dtype=torch.bool, device=env.device)
@@ -104,7 +87,7 @@ def run_eval(args: argparse.Namespace) -> list[dict]:
             renderer=args.renderer,
         )
         env = PickPlaceEnv(cfg)
-        policy = _make_policy(name, env, args.seed)
+        policy = make_policy(name, env, args.seed)
         records = run_episodes(env, policy, args.episodes, progress=not args.quiet)
         rows.append(records.row(name))
     out = Path(args.out)
@@ -135,7 +118,7 @@ def run_export_usd(args: argparse.Namespace) -> None:
         env.reset()
         path = export_scene(env, args.out, worlds)
     else:
-        path = record_rollout(env, _make_policy(args.policy, env, args.seed), args.steps, args.out, worlds)
+        path = record_rollout(env, make_policy(args.policy, env, args.seed), args.steps, args.out, worlds)
     print(f"written: {path} ({path.stat().st_size / 1024:.0f} KiB, worlds {worlds})")
 
 
@@ -152,7 +135,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     sub.add_parser("train", help="PPO training (see monopick train --help)", add_help=False)
     demo = sub.add_parser("demo", help="run one episode per env with a built-in policy, count successes, save mosaics")
-    demo.add_argument("--policy", choices=POLICIES, default="expert")
+    demo.add_argument("--policy", choices=BUILT_IN, default="expert")
     demo.add_argument("--num-envs", type=int, default=16)
     _add_env_arguments(demo)
     demo.add_argument("--episode-length", type=int, default=300)
@@ -162,7 +145,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--json", action="store_true", help="print the summary as one JSON line")
     evaluate = sub.add_parser("eval", help="the paper's Table 1: grasp / lift & align / stack over N fresh episodes")
     evaluate.add_argument(
-        "--policy", action="append", required=True, help=f"one of {POLICIES} or a checkpoint path; repeatable"
+        "--policy", action="append", required=True, help=f"one of {BUILT_IN} or a checkpoint path; repeatable"
     )
     evaluate.add_argument("--episodes", type=int, default=150)
     evaluate.add_argument("--num-envs", type=int, default=None, help="parallel envs (default: min(episodes, 256))")
@@ -170,7 +153,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_env_arguments(evaluate)
     usd = sub.add_parser("export-usd", help="write the scene (and a recorded rollout) as USD with physics schemas")
     usd.add_argument("--out", required=True, help="output file: .usda (text) or .usd / .usdc (binary)")
-    usd.add_argument("--policy", default=None, help=f"record a rollout of this policy ({POLICIES} or a checkpoint)")
+    usd.add_argument("--policy", default=None, help=f"record a rollout of this policy ({BUILT_IN} or a checkpoint)")
     usd.add_argument("--steps", type=int, default=300, help="policy steps to record")
     usd.add_argument("--worlds", default="0", help="comma-separated world indices to write, e.g. 0,1,2")
     _add_env_arguments(usd)

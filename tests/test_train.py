@@ -59,3 +59,15 @@ def test_an_existing_run_is_not_overwritten(tmp_path, capsys):
     train([*SMOKE, "--iterations", "1", "--out", str(tmp_path / "run")])
     assert main([*SMOKE, "--iterations", "1", "--out", str(tmp_path / "run")]) == 2
     assert "already holds a run" in capsys.readouterr().err
+
+
+def test_trained_policy_evaluates_and_mismatched_image_size_is_named(tmp_path, capsys):
+    from monopick.cli import main as cli
+
+    run = train([*SMOKE, "--iterations", "1", "--out", str(tmp_path / "run")])
+    common = ["eval", "--episodes", "2", "--num-envs", "2", "--device", "cpu", "--quiet", "--out", str(tmp_path / "ev")]
+    assert cli([*common, "--policy", str(run / "policy.pt"), "--image-size", "32"]) == 0
+    assert "policy.pt" in (tmp_path / "ev" / "table.md").read_text()
+    assert cli([*common, "--policy", str(run / "checkpoint.pt"), "--image-size", "64"]) == 2
+    err = capsys.readouterr().err
+    assert "32x32" in err and "64x64" in err

@@ -1,0 +1,68 @@
+"""Policies for evaluation and recording: the built-in ones and trained ones loaded from a checkpoint.
+
+A policy is a callable ``actions = policy(obs)`` with ``obs`` the env's observation dict and ``actions`` float32
+(N, 7) in [-1, 1]. Trained policies act deterministically (the Gaussian's mean).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import torch
+
+from .env import PickPlaceEnv
+from .expert import ScriptedExpert
+
+Policy = Callable[[dict[str, torch.Tensor]], torch.Tensor]
+BUILT_IN = ("expert", "random", "zero")
+
+
+def load_trained(path: str | Path, env: PickPlaceEnv) -> Policy:
+    """The deterministic policy of a ``policy.pt`` or ``checkpoint.pt`` written by ``monopick train``.
+
+    Raises ``ValueError`` naming both sides when the checkpoint was trained for another observation mode or image
+    size than ``env`` provides.
+    """
+    from .rl.config import PPOConfig
+    from .rl.networks import ActorCritic
+    from .train import POLICY_FORMAT, load_checkpoint
+
+    data = load_checkpoint(path, kind=POLICY_FORMAT)
+    ppo_cfg = PPOConfig(**data["ppo_config"])
+    trained_size = data["env_config"]["image_size"]
+    if ppo_cfg.obs_mode == "pixels" and trained_size != env.image_size:
+        raise ValueError(
+            f"{path} was trained on {trained_size}x{trained_size} images ({ppo_cfg.obs_mode} mode); "
+            f"this env renders {env.image_size}x{env.image_size}: pass --image-size {trained_size}"
+        )
+    model = ActorCritic(
+        ppo_cfg, env.action_dim, image_size=env.image_size if ppo_cfg.obs_mode == "pixels" else None,
+        state_dim=env.state_dim,
+    ).to(env.device)  # fmt: skip
+    weights = data["model"] if "model" in data else data["ppo"]["model"]
+    try:
+        model.load_state_dict(weights)
+    except RuntimeError as error:
+        raise ValueError(f"{path} does not fit a {ppo_cfg.obs_mode} policy for this env: {error}") from error
+    model.eval()
+
+    @torch.no_grad()
+    def act(obs: dict[str, torch.Tensor]) -> torch.Tensor:
+        return model.actor_mean(model.normalize_obs(obs)).clamp(-1.0, 1.0)
+
+    return act
+
+
+def make_policy(name: str, env: PickPlaceEnv, seed: int = 0) -> Policy:
+    """``expert``, ``random`` (uniform, seeded), ``zero``, or the path of a trained checkpoint."""
+    if name == "expert":
+        return ScriptedExpert(env)
+    if name == "random":
+        generator = torch.Generator(device=env.device).manual_seed(seed)
+        return lambda obs: torch.rand(env.num_envs, 7, generator=generator, device=env.device) * 2.0 - 1.0
+    if name == "zero":
+        return lambda obs: torch.zeros(env.num_envs, 7, device=env.device)
+    if not Path(name).is_file():
+        raise ValueError(f"policy {name!r} is neither one of {BUILT_IN} nor an existing checkpoint file")
+    return load_trained(name, env)
