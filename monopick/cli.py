@@ -13,7 +13,7 @@ from tqdm import tqdm
 
 from .config import EnvConfig
 from .env import PickPlaceEnv
-from .evaluate import PAPER_ROWS, markdown_table, run_episodes
+from .evaluate import PAPER_ROWS, FailureRecorder, markdown_table, run_episodes
 from .policy import BUILT_IN, make_policy
 from .viz import mosaic, save_png
 
@@ -88,7 +88,12 @@ def run_eval(args: argparse.Namespace) -> list[dict]:
         )
         env = PickPlaceEnv(cfg)
         policy = make_policy(name, env, args.seed)
-        records = run_episodes(env, policy, args.episodes, progress=not args.quiet)
+        on_step = None
+        if args.record_failures:
+            label = Path(name).stem if Path(name).suffix else name
+            recorder = FailureRecorder(env, Path(args.out) / "failures" / label, per_cause=args.record_failures)
+            policy, on_step = recorder.wrap(policy), recorder.on_step
+        records = run_episodes(env, policy, args.episodes, on_step=on_step, progress=not args.quiet)
         rows.append(records.row(name))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -150,6 +155,13 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--episodes", type=int, default=150)
     evaluate.add_argument("--num-envs", type=int, default=None, help="parallel envs (default: min(episodes, 256))")
     evaluate.add_argument("--out", default="runs/eval", help="folder for table.md and table.json")
+    evaluate.add_argument(
+        "--record-failures",
+        type=int,
+        default=3,
+        metavar="K",
+        help="save the first K failures of each cause as GIFs under OUT/failures (0: none)",
+    )
     _add_env_arguments(evaluate)
     usd = sub.add_parser("export-usd", help="write the scene (and a recorded rollout) as USD with physics schemas")
     usd.add_argument("--out", required=True, help="output file: .usda (text) or .usd / .usdc (binary)")

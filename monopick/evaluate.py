@@ -13,18 +13,26 @@ Failure causes, judged from the privileged state at an episode's last step (``in
 - ``dropped``: grasped, never over the purple cube, and not held at the end;
 - ``rolled_off``: it was over the purple cube (lift & align) but is not on it at the end;
 - ``timed_out``: anything else that ran out of time (e.g. still holding the cube).
+
+:class:`FailureRecorder` keeps the first few failures of each cause as GIFs (eye-in-hand beside a third-person view).
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 
+import numpy as np
 import torch
+import warp as wp
+from PIL import Image
 from tqdm import tqdm
 
 from .env import PickPlaceEnv
 from .kernels.observe import STATE_SLICES
+from .render import make_camera
 
 Policy = Callable[[dict[str, torch.Tensor]], torch.Tensor]
 FAILURE_CAUSES = ("never_grasped", "purple_knocked_off", "dropped", "rolled_off", "timed_out")
@@ -149,6 +157,75 @@ def run_episodes(
     if not bool((records.seen == 1).all()):
         raise RuntimeError("episode accounting: an episode was recorded more than once")
     return records
+
+
+def look_at(eye, target) -> wp.transform:
+    """Camera pose at ``eye`` looking at ``target`` (camera -z forward, +y up, world z up)."""
+    eye, target = np.asarray(eye, dtype=np.float64), np.asarray(target, dtype=np.float64)
+    back = eye - target
+    back /= np.linalg.norm(back)
+    right = np.cross((0.0, 0.0, 1.0), back)
+    right /= np.linalg.norm(right)
+    up = np.cross(back, right)
+    rotation = wp.quat_from_matrix(wp.mat33(*np.stack((right, up, back), axis=1).ravel().tolist()))
+    return wp.transform(wp.vec3(*eye.tolist()), rotation)
+
+
+class FailureRecorder:
+    """Saves the first ``per_cause`` failed episodes of each cause as GIFs: the eye-in-hand view beside a fixed
+    third-person view of the same world.
+
+    Use ``policy = recorder.wrap(policy)`` and ``on_step=recorder.on_step`` with :func:`run_episodes`. Frames stay
+    on the env's device (``(T, N, 3, H, W)`` twice) until an episode worth saving ends.
+    """
+
+    def __init__(self, env: PickPlaceEnv, folder: str | Path, per_cause: int = 3, fps: int = 30) -> None:
+        self.env, self.folder, self.per_cause, self.fps = env, Path(folder), per_cause, fps
+        n, s, t = env.num_envs, env.image_size, env.cfg.episode_length
+        self.eye = torch.zeros(t, n, 3, s, s, dtype=torch.uint8, device=env.device)
+        self.side = torch.zeros_like(self.eye)
+        self.side_frame = torch.zeros(n, 3, s, s, dtype=torch.uint8, device=env.device)
+        self.side_camera = make_camera(env.cfg.renderer, env.model, s, s, 60.0)
+        tx, ty, _ = env.cfg.scene.table_center
+        pose = look_at((tx + 1.5, ty - 0.3, 0.9), (tx, ty - 0.35, 0.1))  # the arm and the table from the side
+        self.side_poses = wp.array([pose] * n, dtype=wp.transform, device=env.wp_device)
+        self.saved = {cause: 0 for cause in FAILURE_CAUSES}
+        self.written: list[Path] = []
+
+    def wrap(self, policy: Policy) -> Policy:
+        def recorded(obs: dict[str, torch.Tensor]) -> torch.Tensor:
+            step = self.env.episode_step.long().clamp(max=self.eye.shape[0] - 1)
+            envs = torch.arange(self.env.num_envs, device=self.env.device)
+            self.eye[step, envs] = obs["rgb"]
+            self.side_camera.render(self.env.state, self.side_poses, wp.from_torch(self.side_frame))
+            self.side[step, envs] = self.side_frame
+            return policy(obs)
+
+        return recorded
+
+    def on_step(self, obs, episode_of_env, ended, info) -> None:
+        if all(count >= self.per_cause for count in self.saved.values()) or not bool(ended.any()):
+            return
+        cause = classify_failures(
+            info["final_state"], info["grasped"], info["lifted_aligned"], info["stacked"], self.env
+        )
+        for env in (ended & (episode_of_env >= 0) & (cause >= 0)).nonzero().flatten().tolist():
+            name = FAILURE_CAUSES[int(cause[env])]
+            if self.saved[name] >= self.per_cause:
+                continue
+            self.saved[name] += 1
+            length = int(info["episode_steps"][env])
+            frames = torch.cat((self.eye[:length, env], self.side[:length, env]), dim=3)  # side by side
+            self._write_gif(frames, self.folder / f"{name}_episode{int(episode_of_env[env]):04d}.gif")
+
+    def _write_gif(self, frames: torch.Tensor, path: Path) -> None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        stride = max(1, round(1.0 / (self.env.cfg.policy_dt * self.fps)))
+        images = [Image.fromarray(f) for f in frames[::stride].permute(0, 2, 3, 1).cpu().numpy()]
+        scale = max(1, math.ceil(128 / images[0].height))
+        images = [im.resize((im.width * scale, im.height * scale), Image.NEAREST) for im in images]
+        images[0].save(path, save_all=True, append_images=images[1:], duration=int(1000 / self.fps), loop=0)
+        self.written.append(path)
 
 
 def markdown_table(rows: list[dict]) -> str:

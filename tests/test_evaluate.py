@@ -1,5 +1,6 @@
 """Evaluation: exactly E episodes, each counted once, counts equal to the flags logged per episode."""
 
+import numpy as np
 import pytest
 import torch
 
@@ -72,3 +73,23 @@ def test_eval_cli_is_deterministic_and_writes_the_table(tmp_path, capsys):
     assert tables[0] == tables[1]
     assert main(["eval", "--policy", str(tmp_path / "missing.pt"), "--device", "cpu"]) == 2
     assert "neither one of" in capsys.readouterr().err
+
+
+def test_failures_are_saved_as_gifs_with_both_views(tmp_path):
+    from PIL import Image
+
+    from monopick.evaluate import FailureRecorder
+
+    env = make_env(3, episode_length=6)
+    recorder = FailureRecorder(env, tmp_path, per_cause=2, fps=60)
+    generator = torch.Generator().manual_seed(0)
+    policy = recorder.wrap(lambda obs: torch.rand(3, 7, generator=generator) * 2 - 1)
+    run_episodes(env, policy, 5, on_step=recorder.on_step, progress=False)
+    gifs = sorted(tmp_path.glob("never_grasped_episode*.gif"))
+    assert [p.name for p in gifs] == ["never_grasped_episode0000.gif", "never_grasped_episode0001.gif"]
+    with Image.open(gifs[0]) as gif:
+        assert gif.size[0] == 2 * gif.size[1]  # eye-in-hand beside the third-person view
+        assert 1 <= gif.n_frames <= 6
+        first = np.asarray(gif.convert("RGB"))
+    half = first.shape[1] // 2
+    assert not np.array_equal(first[:, :half], first[:, half:])
