@@ -20,6 +20,8 @@ from monopick import EnvConfig, PickPlaceEnv
 
 def measure(num_envs: int, args: argparse.Namespace) -> dict:
     cfg = EnvConfig(num_envs=num_envs, device=args.device, image_size=args.image_size, renderer=args.renderer)
+    cuda = cfg.resolved_device().startswith("cuda")
+    free_before = torch.cuda.mem_get_info()[0] if cuda else 0
     start = time.perf_counter()
     env = PickPlaceEnv(cfg)
     env.reset()
@@ -30,6 +32,8 @@ def measure(num_envs: int, args: argparse.Namespace) -> dict:
         env.step(torch.rand(num_envs, 7, generator=generator, device=env.device) * 2 - 1)
 
     seconds = median_seconds(step, env.wp_device, args.steps, args.warmup, args.repeats)
+    # Device-wide, so Warp's and torch's allocations both count.
+    used = free_before - torch.cuda.mem_get_info()[0] if cuda else None
     return {
         "benchmark": "env_step",
         "card": env.wp_device.name,
@@ -39,6 +43,7 @@ def measure(num_envs: int, args: argparse.Namespace) -> dict:
         "setup_s": round(setup_s, 2),
         "step_ms": round(1e3 * seconds / args.steps, 3),
         "env_steps_per_s": round(num_envs * args.steps / seconds, 1),
+        "gpu_mem_per_env_kb": round(used / num_envs / 1024, 1) if used is not None else None,
     }
 
 
