@@ -21,6 +21,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from . import distributed
+
 __all__ = ["RunningMeanStd"]
 
 
@@ -55,6 +57,11 @@ class RunningMeanStd(nn.Module):
             return
         batch_mean = x.mean(dim=0)
         batch_var = x.var(dim=0, unbiased=False)
+        if distributed.active():  # merge every rank's batch (equal sizes): the statistics of their concatenation
+            batch_sq = distributed.all_reduce_mean_(batch_var + batch_mean.square())
+            batch_mean = distributed.all_reduce_mean_(batch_mean)
+            batch_var = batch_sq - batch_mean.square()
+            n = n * distributed.world_size()
         delta = batch_mean - self.mean
         total = self.count + n
         new_mean = self.mean + delta * (n / total)

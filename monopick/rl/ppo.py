@@ -49,6 +49,7 @@ from typing import Any, NamedTuple
 import torch
 from torch import nn
 
+from . import distributed
 from .config import PPOConfig
 from .networks import ActorCritic
 from .normalize import RunningMeanStd
@@ -197,6 +198,7 @@ class PPO:
             RunningMeanStd((), clip=None).to(self.device) if cfg.normalize_value else None
         )
         self._lr = torch.tensor(float(cfg.lr), dtype=torch.float32, device=self.device)
+        distributed.broadcast_module(self.model)
         self._params = list(self.model.parameters())
         self.optimizer = _make_adam(self._params, self._lr)
         self.sample_generator = torch.Generator(device=self.device)
@@ -276,7 +278,8 @@ class PPO:
         ratio = torch.exp(gaussian_log_prob(mb.actions, mu, log_std) - mb.log_probs)
         adv = mb.advantages
         if cfg.normalize_advantage:
-            adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+            adv_mean, adv_std = distributed.global_mean_std(adv)
+            adv = (adv - adv_mean) / (adv_std + 1e-8)
         a_loss = surrogate_loss(ratio, adv, cfg.clip)
         old_v, ret = mb.values, mb.returns
         if self.value_normalizer is not None:
@@ -289,13 +292,14 @@ class PPO:
 
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
+        distributed.average_gradients(self._params)
         max_norm = cfg.max_grad_norm if cfg.max_grad_norm > 0 else float("inf")
         grad_norm = nn.utils.clip_grad_norm_(self._params, max_norm)
         self.optimizer.step()
 
         with torch.no_grad():
             sigma = log_std.detach().exp().expand_as(mu)
-            kl = gaussian_kl(mb.mu, mb.sigma, mu.detach(), sigma).mean()
+            kl = distributed.all_reduce_mean_(gaussian_kl(mb.mu, mb.sigma, mu.detach(), sigma).mean())
             clip_frac = ((ratio.detach() - 1.0).abs() > cfg.clip).float().mean()
             if cfg.lr_schedule == "adaptive":
                 self._lr.copy_(adaptive_lr(self._lr, kl, cfg.kl_threshold, cfg.lr_factor, cfg.lr_min, cfg.lr_max))
