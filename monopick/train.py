@@ -198,6 +198,9 @@ def build_parser(ppo_defaults: PPOConfig | None = None) -> argparse.ArgumentPars
     parser.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint.pt")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.add_argument(
+        "--gpus", type=int, default=1, help="data-parallel over K GPUs of this host (re-launches under torchrun)"
+    )
+    parser.add_argument(
         "--watch", type=int, default=0, metavar="EVERY", help="write the mosaic of every env's camera every EVERY steps"
     )
     add_config_arguments(parser, defaults=ppo_defaults, prefix="ppo-")
@@ -230,11 +233,25 @@ def _configs(args: argparse.Namespace) -> tuple[EnvConfig, PPOConfig, int]:
     return env_cfg, ppo_cfg, iterations
 
 
+def _launch_ranks(args: argparse.Namespace, argv: list[str]) -> int:
+    """Re-run this command under ``torchrun`` with one process per GPU."""
+    import subprocess
+
+    rest = [a for i, a in enumerate(argv) if a != "--gpus" and (i == 0 or argv[i - 1] != "--gpus")]
+    rest = [a for a in rest if not a.startswith("--gpus=")]
+    command = [sys.executable, "-m", "torch.distributed.run", "--standalone", f"--nproc-per-node={args.gpus}"]
+    command += ["-m", "monopick.train", *rest]
+    env = dict(os.environ, NCCL_NVLS_ENABLE="0")
+    return subprocess.run(command, env=env).returncode
+
+
 def train(argv: list[str] | None = None) -> Path:
-    """Run ``monopick train`` with ``argv``; returns the run folder."""
+    """Run ``monopick train`` with ``argv``; returns the run folder. Under ``torchrun`` every rank runs this with its
+    own envs (seed + rank) on its own GPU; rank 0 alone logs, plots and writes the learner."""
     args = parse_args(argv)
     out = Path(args.out or f"runs/{args.preset}")
-    checkpoint_path = out / "checkpoint.pt"
+    rank = int(os.environ.get("RANK", "0"))
+    checkpoint_path = out / ("checkpoint.pt" if rank == 0 else f"checkpoint.rank{rank}.pt")
     resumed = load_checkpoint(checkpoint_path) if args.resume else None
     if resumed is not None:
         env_cfg = EnvConfig(**resumed["env_config"])
@@ -246,6 +263,16 @@ def train(argv: list[str] | None = None) -> Path:
             raise ValueError(f"{out} already holds a run: pass --resume to continue it or choose another --out")
     out.mkdir(parents=True, exist_ok=True)
 
+    from .rl import distributed
+
+    device_type = "cuda" if env_cfg.resolved_device().startswith("cuda") else "cpu"
+    rank, local_rank = distributed.init_from_environment(device_type)
+    if distributed.active():
+        env_cfg = dataclasses.replace(
+            env_cfg, seed=env_cfg.seed + rank, device=f"cuda:{local_rank}" if device_type == "cuda" else "cpu"
+        )
+    leader = rank == 0
+
     from .env import PickPlaceEnv
     from .rl.ppo import PPO
     from .rl.runner import Runner
@@ -253,6 +280,7 @@ def train(argv: list[str] | None = None) -> Path:
     torch.manual_seed(ppo_cfg.seed)
     env = PickPlaceEnv(env_cfg)
     ppo = PPO.from_env(ppo_cfg, env)
+    ppo.sample_generator.manual_seed(ppo_cfg.seed * 2 + 1 + 7919 * rank)  # each rank explores differently
     runner = Runner(env, ppo)
     start_iteration, wall_offset = 0, 0.0
     if resumed is not None:
@@ -260,7 +288,7 @@ def train(argv: list[str] | None = None) -> Path:
         runner.obs = env.load_state_dict(resumed["env_state"])
         runner.env_steps = resumed["env_steps"]
         start_iteration, wall_offset = resumed["iteration"], resumed["wall_s"]
-    log = MetricLog(out, resume=resumed is not None)
+    log = MetricLog(out, resume=resumed is not None) if leader else None
     started = time.perf_counter() - wall_offset
 
     def save(iteration: int) -> None:
@@ -279,29 +307,36 @@ def train(argv: list[str] | None = None) -> Path:
             checkpoint_path,
         )
 
-    progress = tqdm(range(start_iteration, iterations), desc=f"train {args.preset}", disable=args.quiet)
+    progress = tqdm(range(start_iteration, iterations), desc=f"train {args.preset}", disable=args.quiet or not leader)
     iteration = start_iteration
     try:
         for iteration in progress:
             metrics = runner.train_iteration()
-            row = {"iteration": iteration + 1, "env_steps": runner.env_steps, "wall_s": time.perf_counter() - started}
+            if (iteration + 1) % args.checkpoint_every == 0:
+                save(iteration + 1)
+            if log is None:
+                continue
+            total_steps = runner.env_steps * distributed.world_size()
+            row = {"iteration": iteration + 1, "env_steps": total_steps, "wall_s": time.perf_counter() - started}
             row.update({k: float(metrics.get(_FROM_RUNNER.get(k, k), math.nan)) for k in CSV_COLUMNS[3:]})
+            row["steps_per_s"] *= distributed.world_size()
             log.write(row)
             progress.set_postfix(
                 sps=f"{row['steps_per_s']:.0f}", reward=f"{row['episode_reward']:.1f}", stack=f"{row['stack_rate']:.2f}"
             )
-            if (iteration + 1) % args.checkpoint_every == 0:
-                save(iteration + 1)
             steps_done = runner.env_steps // env.num_envs
             if args.watch and steps_done // args.watch > (steps_done - ppo_cfg.horizon) // args.watch:
                 save_png(mosaic(runner.obs["rgb"]), out / "watch" / f"mosaic_{steps_done:07d}.png", scale=2)
         iteration = iterations
     except KeyboardInterrupt:
         save(iteration)
-        log.close()
+        if log is not None:
+            log.close()
         print(f"\ninterrupted: checkpoint saved at iteration {iteration} in {checkpoint_path}; --resume continues")
         raise SystemExit(130) from None
     save(iteration)
+    if not leader:
+        return out
     _atomic_save(
         {
             "format": POLICY_FORMAT,
@@ -315,14 +350,22 @@ def train(argv: list[str] | None = None) -> Path:
     )
     log.close()
     plots = plot_run(out)
-    print(f"done: {iteration} iterations, {runner.env_steps} env steps; {out} ({', '.join(p.name for p in plots)})")
+    print(f"done: {iteration} iterations, {runner.env_steps * distributed.world_size()} env steps; {out} ({', '.join(p.name for p in plots)})")
     return out
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
     try:
+        args = parse_args(argv)
+        if args.gpus > 1 and "RANK" not in os.environ:
+            return _launch_ranks(args, argv)
         train(argv)
     except (ValueError, TypeError, FileNotFoundError, ConfigError) as error:
         print(f"monopick train: error: {error}", file=sys.stderr)
         return 2
     return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

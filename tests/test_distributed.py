@@ -1,0 +1,91 @@
+"""Data-parallel PPO with 2 gloo processes on the CPU: ranks stay identical and equal one process on all the data."""
+
+import os
+
+import pytest
+import torch
+import torch.distributed as dist
+import torch.multiprocessing as mp
+
+from monopick.rl.config import PPOConfig
+from monopick.rl.ppo import PPO
+
+STEPS, ENVS_PER_RANK, STATE_DIM, UPDATES = 8, 6, 5, 3
+CFG = PPOConfig(obs_mode="state", horizon=STEPS, num_minibatches=1, mini_epochs=3, lr=3e-3, seed=4)
+
+
+def rollout(update: int, envs: slice) -> list[dict]:
+    """The same synthetic rollout for everyone; ``envs`` picks a rank's shard of it."""
+    g = torch.Generator().manual_seed(1000 + update)
+    total = 2 * ENVS_PER_RANK
+    data = {
+        "state": torch.randn(STEPS, total, STATE_DIM, generator=g) * 3 + 1,
+        "actions": torch.randn(STEPS, total, 7, generator=g),
+        "log_probs": torch.randn(STEPS, total, generator=g) - 7,
+        "values": torch.randn(STEPS, total, generator=g),
+        "mu": torch.randn(STEPS, total, 7, generator=g) * 0.5,
+        "rewards": torch.rand(STEPS, total, generator=g),
+        "dones": torch.rand(STEPS, total, generator=g) < 0.1,
+        "last": torch.randn(total, generator=g),
+    }
+    return {k: v[..., envs, :] if v.ndim == 3 else (v[:, envs] if v.ndim == 2 else v[envs]) for k, v in data.items()}
+
+
+def train(ppo: PPO, envs: slice) -> dict[str, torch.Tensor]:
+    storage = ppo.make_storage()
+    for update in range(UPDATES):
+        data = rollout(update, envs)
+        storage.clear()
+        for t in range(STEPS):
+            obs = {"state": data["state"][t]}
+            sigma = torch.ones_like(data["mu"][t])
+            storage.add(obs, data["actions"][t], data["log_probs"][t], data["values"][t], data["mu"][t], sigma)
+            storage.add_outcome(data["rewards"][t], data["dones"][t])
+        storage.compute_returns(data["last"], CFG.gamma, CFG.gae_lambda)
+        ppo.update(storage)
+    state = {f"model.{k}": v.clone() for k, v in ppo.model.state_dict().items()}
+    state["lr"] = ppo._lr.clone()
+    return state
+
+
+def worker(rank: int, folder: str) -> None:
+    torch.set_num_threads(1)
+    dist.init_process_group("gloo", init_method=f"file://{folder}/rendezvous", rank=rank, world_size=2)
+    ppo = PPO(CFG, num_envs=ENVS_PER_RANK, state_dim=STATE_DIM)
+    torch.save(train(ppo, slice(rank * ENVS_PER_RANK, (rank + 1) * ENVS_PER_RANK)), f"{folder}/rank{rank}.pt")
+    dist.destroy_process_group()
+
+
+@pytest.mark.skipif(not dist.is_available(), reason="torch.distributed is not built")
+def test_two_gloo_ranks_match_each_other_and_one_process_on_the_concatenated_batch(tmp_path):
+    mp.spawn(worker, args=(str(tmp_path),), nprocs=2, join=True)
+    rank0, rank1 = (torch.load(tmp_path / f"rank{r}.pt") for r in (0, 1))
+    for key in rank0:
+        assert torch.equal(rank0[key], rank1[key]), key
+    single = train(PPO(CFG, num_envs=2 * ENVS_PER_RANK, state_dim=STATE_DIM), slice(0, 2 * ENVS_PER_RANK))
+    moved = False
+    initial = PPO(CFG, num_envs=2 * ENVS_PER_RANK, state_dim=STATE_DIM).model.state_dict()
+    for key, value in single.items():
+        # float32 sums in another order, amplified by Adam on near-zero gradients: compare tensors by norm
+        difference = (rank0[key].double() - value.double()).norm() / value.double().norm().clamp_min(1e-12)
+        assert difference < 1e-5, (key, float(difference))
+        if key.startswith("model.") and value.is_floating_point() and not torch.equal(value, initial[key[6:]]):
+            moved = True
+    assert moved  # the updates changed the networks, so the comparison means something
+    assert os.environ.get("WORLD_SIZE") is None  # the test did not leak a process-group environment
+
+
+def test_train_cli_runs_two_ranks_with_gloo(tmp_path):
+    from monopick.train import load_checkpoint, main
+
+    argv = ["--preset", "cpu-smoke", "--gpus", "2", "--device", "cpu", "--num-envs", "2", "--iterations", "2"]
+    assert main([*argv, "--quiet", "--out", str(tmp_path)]) == 0
+    leader, other = load_checkpoint(tmp_path / "checkpoint.pt"), load_checkpoint(tmp_path / "checkpoint.rank1.pt")
+    for key, value in leader["ppo"]["model"].items():
+        assert torch.equal(value, other["ppo"]["model"][key]), key  # the ranks hold one model
+    cubes = slice(0, 3)
+    white = leader["env_state"]["env.obs_state"][:, cubes]
+    assert not (white == other["env_state"]["env.obs_state"][:, cubes]).all()  # but simulate different envs
+    with (tmp_path / "metrics.csv").open() as f:
+        steps = [line.split(",")[1] for line in f.readlines()[1:]]
+    assert steps == ["32", "64"]  # 2 ranks x 2 envs x horizon 8 per iteration
