@@ -26,6 +26,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import mujoco_warp
 import newton
 import numpy as np
 import torch
@@ -63,7 +64,7 @@ INFO_KEYS = (
 def make_solver(model: newton.Model, use_mujoco_cpu: bool = False) -> SolverMuJoCo:
     """Newton's MuJoCo solver as this scene needs it: elliptic friction cones with a high impedance ratio hold a
     grasp without slip; contact and constraint budgets per world fit two cubes, two fingers and the table."""
-    return SolverMuJoCo(
+    solver = SolverMuJoCo(
         model,
         use_mujoco_cpu=use_mujoco_cpu,
         solver="newton",
@@ -75,6 +76,11 @@ def make_solver(model: newton.Model, use_mujoco_cpu: bool = False) -> SolverMuJo
         nconmax=64,
         njmax=256,
     )
+    if solver.mjw_model is not None:
+        # The line search sometimes stops at its 10 iterations while a grasp is squeezed; the solution is still
+        # used (the expert stacks 150/150) and a printf per world and step would bury every log.
+        solver.mjw_model.opt.warn_overflow &= ~int(mujoco_warp.OverflowType.LS_ITERATIONS)
+    return solver
 
 
 def control_params(cfg: EnvConfig, index: SceneIndex, arm_step_limit: Sequence[float]) -> ControlParams:
