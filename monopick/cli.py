@@ -127,6 +127,13 @@ def run_export_usd(args: argparse.Namespace) -> None:
     print(f"written: {path} ({path.stat().st_size / 1024:.0f} KiB, worlds {worlds})")
 
 
+def run_export_onnx(args: argparse.Namespace) -> None:
+    from .onnx_export import export_onnx
+
+    path = export_onnx(args.policy, args.out)
+    print(f"written: {path} ({path.stat().st_size / 1024:.0f} KiB)")
+
+
 def _add_env_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--device", default=None, help="cpu, cuda or cuda:K (default: a GPU if there is one)")
     parser.add_argument("--seed", type=int, default=0)
@@ -169,6 +176,9 @@ def build_parser() -> argparse.ArgumentParser:
     usd.add_argument("--steps", type=int, default=300, help="policy steps to record")
     usd.add_argument("--worlds", default="0", help="comma-separated world indices to write, e.g. 0,1,2")
     _add_env_arguments(usd)
+    onnx = sub.add_parser("export-onnx", help="export a trained policy's actor to ONNX")
+    onnx.add_argument("--policy", required=True, help="policy.pt or checkpoint.pt written by monopick train")
+    onnx.add_argument("--out", required=True, help="output .onnx file")
     return parser
 
 
@@ -186,8 +196,11 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "export-usd":
             run_export_usd(args)
             return 0
+        if args.command == "export-onnx":
+            run_export_onnx(args)
+            return 0
         summary = run_demo(args)
-    except (ValueError, TypeError) as error:
+    except (ValueError, TypeError, FileNotFoundError) as error:
         print(f"monopick: error: {error}", file=sys.stderr)
         return 2
     if args.json:
