@@ -23,16 +23,7 @@ import numpy as np
 import warp as wp
 from newton.sensors import SensorCamera
 
-from monopick.camera import RayCastCamera
-
-
-def _look_at(eye: np.ndarray, target: np.ndarray) -> wp.transform:
-    """Pose at ``eye`` whose -Z axis points at ``target`` with +Y towards world +Z."""
-    forward = (target - eye) / np.linalg.norm(target - eye)
-    right = np.cross(forward, [0.0, 0.0, 1.0])
-    right /= np.linalg.norm(right)
-    rot = np.stack([right, np.cross(right, forward), -forward], axis=1)
-    return wp.transform(wp.vec3(*eye), wp.quat_from_matrix(wp.mat33(*rot.ravel())))
+from monopick.camera import RayCastCamera, look_at
 
 
 def standin_scene(
@@ -110,7 +101,7 @@ def camera_poses(eyes: np.ndarray, targets: np.ndarray, device: wp.context.Devic
     """One camera per world at ``eyes`` jittered by 5 cm, looking at ``targets``."""
     rng = np.random.default_rng(1)
     eyes = eyes + rng.normal(0.0, 0.05, eyes.shape)
-    return wp.array([_look_at(e, t) for e, t in zip(eyes, targets, strict=True)], dtype=wp.transform, device=device)
+    return wp.array([look_at(e, t) for e, t in zip(eyes, targets, strict=True)], dtype=wp.transform, device=device)
 
 
 def time_frames(frame: Callable[[], None], device: wp.context.Device, repeats: int, warmup: int) -> float:

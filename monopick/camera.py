@@ -48,6 +48,16 @@ def _check_array(name: str, array: object, dtype: type, shape: tuple[int, ...], 
         raise ValueError(f"{name} is on {array.device}, the model is on {device}")
 
 
+def look_at(eye: Sequence[float], target: Sequence[float]) -> wp.transform:
+    """Camera pose at ``eye`` whose -Z axis points at ``target``, +Y as close to world +Z as possible."""
+    eye, target = np.asarray(eye, dtype=np.float64), np.asarray(target, dtype=np.float64)
+    forward = (target - eye) / np.linalg.norm(target - eye)
+    right = np.cross(forward, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
+    rot = np.stack([right, np.cross(right, forward), -forward], axis=1)
+    return wp.transform(wp.vec3(*eye), wp.quat_from_matrix(wp.mat33(*rot.ravel())))
+
+
 class RayCastCamera:
     """Pinhole RGB(-D) camera for every world of a finalized Newton model, ray cast in Warp.
 

@@ -24,12 +24,12 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
 import torch
 import warp as wp
 from PIL import Image
 from tqdm import tqdm
 
+from .camera import look_at
 from .env import PickPlaceEnv
 from .kernels.observe import STATE_SLICES
 from .render import make_camera
@@ -157,18 +157,6 @@ def run_episodes(
     if not bool((records.seen == 1).all()):
         raise RuntimeError("episode accounting: an episode was recorded more than once")
     return records
-
-
-def look_at(eye, target) -> wp.transform:
-    """Camera pose at ``eye`` looking at ``target`` (camera -z forward, +y up, world z up)."""
-    eye, target = np.asarray(eye, dtype=np.float64), np.asarray(target, dtype=np.float64)
-    back = eye - target
-    back /= np.linalg.norm(back)
-    right = np.cross((0.0, 0.0, 1.0), back)
-    right /= np.linalg.norm(right)
-    up = np.cross(back, right)
-    rotation = wp.quat_from_matrix(wp.mat33(*np.stack((right, up, back), axis=1).ravel().tolist()))
-    return wp.transform(wp.vec3(*eye.tolist()), rotation)
 
 
 class FailureRecorder:

@@ -350,7 +350,8 @@ def train(argv: list[str] | None = None) -> Path:
     )
     log.close()
     plots = plot_run(out)
-    print(f"done: {iteration} iterations, {runner.env_steps * distributed.world_size()} env steps; {out} ({', '.join(p.name for p in plots)})")
+    steps_total = runner.env_steps * distributed.world_size()
+    print(f"done: {iteration} iterations, {steps_total} env steps; {out} ({', '.join(p.name for p in plots)})")
     return out
 
 

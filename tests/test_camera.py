@@ -15,7 +15,7 @@ import pytest
 import warp as wp
 from newton.sensors import SensorCamera
 
-from monopick.camera import RayCastCamera
+from monopick.camera import RayCastCamera, look_at
 from monopick.kernels import raycast
 
 BASE_SEED = int(os.environ.get("MONOPICK_TEST_SEED", "7"))
@@ -35,15 +35,6 @@ def _quat_np(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Rotate ``v`` (..., 3) by the xyzw unit quaternion ``q`` in float64."""
     u, w = q[:3], q[3]
     return 2.0 * (v @ u)[..., None] * u + (w * w - u @ u) * v + 2.0 * w * np.cross(u, v)
-
-
-def _look_at(eye: np.ndarray, target: np.ndarray) -> wp.transform:
-    """Camera pose at ``eye`` whose -Z axis points at ``target``, +Y as close to world +Z as possible."""
-    forward = (target - eye) / np.linalg.norm(target - eye)
-    right = np.cross(forward, [0.0, 0.0, 1.0])
-    right /= np.linalg.norm(right)
-    rot = np.stack([right, np.cross(right, forward), -forward], axis=1)
-    return wp.transform(wp.vec3(*eye), wp.quat_from_matrix(wp.mat33(*rot.ravel())))
 
 
 def _random_scene(
@@ -107,7 +98,7 @@ def _random_poses(rng: np.random.Generator, count: int) -> wp.array:
         eye = radius * np.array(
             [np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth), np.sin(elevation)]
         )
-        poses.append(_look_at(eye, np.array([*rng.uniform(-0.1, 0.1, 2), 0.15])))
+        poses.append(look_at(eye, np.array([*rng.uniform(-0.1, 0.1, 2), 0.15])))
     return wp.array(poses, dtype=wp.transform, device=DEVICE)
 
 

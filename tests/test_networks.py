@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-
 import numpy as np
 import pytest
 import torch
@@ -13,18 +11,6 @@ from monopick.rl.networks import PRESETS, ActorCritic
 
 A = 7
 K = 12
-
-
-@pytest.fixture(autouse=True)
-def _one_intra_op_thread() -> Iterator[None]:
-    """Tiny tensors: a single intra-op thread is as fast and does not stall when other
-    processes occupy the second core (OpenMP barriers then wait for a descheduled thread)."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(threads)
 
 
 def fresh_gen() -> torch.Generator:

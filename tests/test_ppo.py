@@ -37,24 +37,6 @@ from monopick.rl.ppo import (
 from monopick.rl.runner import EpisodeStats, Runner, collect_rollout
 
 
-@pytest.fixture(autouse=True)
-def _one_intra_op_thread() -> Iterator[None]:
-    """Tiny tensors: a single intra-op thread is as fast and does not stall when other
-    processes occupy the second core (OpenMP barriers then wait for a descheduled thread)."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(threads)
-
-
-def fresh_rng() -> np.random.Generator:
-    seed = int(np.random.SeedSequence().entropy % 2**32)
-    print(f"random seed: {seed}")
-    return np.random.default_rng(seed)
-
-
 def t32(a: np.ndarray) -> torch.Tensor:
     return torch.tensor(a, dtype=torch.float32)
 
@@ -64,8 +46,7 @@ def as64(x: torch.Tensor) -> np.ndarray:
 
 
 # ------------------------------------------------------------ loss formulas
-def test_surrogate_loss_matches_reference() -> None:
-    rng = fresh_rng()
+def test_surrogate_loss_matches_reference(rng) -> None:
     B, clip = 257, 0.2
     ratio = np.exp(rng.normal(scale=0.3, size=B))
     adv = rng.normal(size=B)
@@ -74,8 +55,7 @@ def test_surrogate_loss_matches_reference() -> None:
 
 
 @pytest.mark.parametrize("clip_value", [True, False])
-def test_value_loss_matches_reference(clip_value: bool) -> None:
-    rng = fresh_rng()
+def test_value_loss_matches_reference(clip_value: bool, rng) -> None:
     B, clip = 300, 0.2
     old = rng.normal(size=B)
     values = old + rng.normal(scale=0.4, size=B)
@@ -88,8 +68,7 @@ def test_value_loss_matches_reference(clip_value: bool) -> None:
     np.testing.assert_allclose(as64(got), ref, rtol=1e-5)
 
 
-def test_bounds_loss_matches_reference() -> None:
-    rng = fresh_rng()
+def test_bounds_loss_matches_reference(rng) -> None:
     mu = rng.uniform(-3, 3, size=(64, 7))
     excess = np.where(mu > 1.1, mu - 1.1, 0.0) ** 2 + np.where(mu < -1.1, -1.1 - mu, 0.0) ** 2
     ref = excess.sum(-1).mean()
@@ -97,8 +76,7 @@ def test_bounds_loss_matches_reference() -> None:
     assert bounds_loss(t32(rng.uniform(-1.09, 1.09, size=(8, 7)))).item() == 0.0
 
 
-def test_gaussian_formulas_match_reference() -> None:
-    rng = fresh_rng()
+def test_gaussian_formulas_match_reference(rng) -> None:
     B, A = 50, 7
     mu, mu0 = rng.normal(size=(B, A)), rng.normal(size=(B, A))
     log_std = rng.normal(scale=0.5, size=A)
@@ -127,8 +105,7 @@ def test_adaptive_lr() -> None:
     assert adaptive_lr(torch.tensor(1.2e-6), torch.tensor(1.0), thr, 1.5, 1e-6, 1e-2).item() == pytest.approx(1e-6)
 
 
-def test_explained_variance() -> None:
-    rng = fresh_rng()
+def test_explained_variance(rng) -> None:
     ret = rng.normal(size=100)
     val = ret + rng.normal(scale=0.5, size=100)
     ref = 1 - np.var(ret - val) / np.var(ret)
@@ -181,8 +158,7 @@ def test_num_minibatches_must_divide_batch() -> None:
     assert PPOConfig(horizon=32, num_minibatches=4).minibatch_size(6) == 48
 
 
-def test_argparse_round_trip() -> None:
-    rng = fresh_rng()
+def test_argparse_round_trip(rng) -> None:
     cfg = PPOConfig(
         seed=int(rng.integers(1000)),
         obs_mode="state",
@@ -343,7 +319,7 @@ def test_collect_rollout_follows_contract(obs_mode: str, device: str) -> None:
 
 
 @pytest.mark.parametrize("obs_mode", ["state", "pixels"])
-def test_first_minibatch_sees_the_collection_policy(obs_mode: str) -> None:
+def test_first_minibatch_sees_the_collection_policy(obs_mode: str, rng) -> None:
     """With one minibatch and one epoch, the update starts from ratio 1 and KL 0 and the
     actor loss is 0. The critic's prediction is the stored value in the *old* normaliser
     space; returns and the clip anchor (stored values) use the stats updated with the
@@ -353,7 +329,7 @@ def test_first_minibatch_sees_the_collection_policy(obs_mode: str) -> None:
         horizon=8,
         num_minibatches=1,
         mini_epochs=1,  # type: ignore[arg-type]
-        seed=int(fresh_rng().integers(1000)),
+        seed=int(rng.integers(1000)),
     )
     env = PointReachEnv(6, max_steps=5)
     ppo = PPO.from_env(cfg, env)

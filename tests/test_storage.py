@@ -2,33 +2,12 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-
 import numpy as np
 import pytest
 import torch
 
 from monopick.rl.normalize import RunningMeanStd
 from monopick.rl.storage import RolloutStorage, bootstrap_timeouts, compute_gae
-
-
-@pytest.fixture(autouse=True)
-def _one_intra_op_thread() -> Iterator[None]:
-    """Tiny tensors: a single intra-op thread is as fast and does not stall when other
-    processes occupy the second core (OpenMP barriers then wait for a descheduled thread)."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(threads)
-
-
-def fresh_rng() -> np.random.Generator:
-    """A new random generator per test; the seed is printed so a failure can be replayed."""
-    seed = int(np.random.SeedSequence().entropy % 2**32)
-    print(f"random seed: {seed}")
-    return np.random.default_rng(seed)
 
 
 # ----------------------------------------------------------------------- GAE
@@ -61,8 +40,7 @@ def gae_reference(
 
 
 @pytest.mark.parametrize("gamma,lam", [(0.99, 0.95), (0.9, 1.0), (1.0, 0.0)])
-def test_gae_matches_float64_loop(gamma: float, lam: float) -> None:
-    rng = fresh_rng()
+def test_gae_matches_float64_loop(gamma: float, lam: float, rng) -> None:
     T, N = 17, 9
     rewards = rng.normal(size=(T, N))
     values = rng.normal(size=(T, N)) * 3.0
@@ -139,10 +117,10 @@ def _filled_storage(T: int, N: int, A: int = 2) -> RolloutStorage:
     return s
 
 
-def test_minibatches_visit_every_transition_once() -> None:
+def test_minibatches_visit_every_transition_once(rng) -> None:
     T, N, M = 6, 10, 4
     s = _filled_storage(T, N)
-    gen = torch.Generator().manual_seed(int(fresh_rng().integers(2**31)))
+    gen = torch.Generator().manual_seed(int(rng.integers(2**31)))
     orders = []
     for _epoch in range(3):
         seen = []
@@ -214,8 +192,7 @@ def test_storage_errors() -> None:
 
 # ---------------------------------------------------------------- normaliser
 @pytest.mark.parametrize("shape", [(), (3,), (2, 5)])
-def test_running_mean_std_matches_numpy(shape: tuple[int, ...]) -> None:
-    rng = fresh_rng()
+def test_running_mean_std_matches_numpy(shape: tuple[int, ...], rng) -> None:
     rms = RunningMeanStd(shape)
     batches = []
     for n in [1, 7, 64, 3, 250]:
