@@ -25,6 +25,7 @@ from pathlib import Path
 
 import newton
 import numpy as np
+import torch
 import warp as wp
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdPhysics, UsdShade
 
@@ -277,11 +278,15 @@ class SceneWriter:
 
     # ----------------------------------------------------------------------------------------------------------
 
-    def record(self) -> None:
-        """Time-sample every exported body at the next time code (one per policy step). Host copy: not for training."""
+    def record(self, pending: torch.Tensor | None = None) -> None:
+        """Time-sample the exported bodies at the next time code (one per policy step); ``pending`` (bool per
+        exported world, default all) leaves the others unsampled. Host copy: not for training."""
         body_q = self.env.state.body_q.numpy()
         first_of = self.env.index.bodies_per_world
-        for w, prims in self.body_prims.items():
+        pending = [True] * len(self.worlds) if pending is None else pending.tolist()
+        for slot, (w, prims) in enumerate(self.body_prims.items()):
+            if not pending[slot]:
+                continue
             for local, prim in enumerate(prims):
                 pose = body_q[w * first_of + local]
                 _set_pose(prim, pose[:3], pose[3:], time=float(self.frames))
@@ -302,16 +307,23 @@ def export_scene(env: PickPlaceEnv, path: str | Path, worlds: list[int] | None =
 
 
 def record_rollout(env: PickPlaceEnv, policy, steps: int, path: str | Path, worlds: list[int] | None = None) -> Path:
-    """Reset ``env``, then run ``policy`` for ``steps`` policy steps, recording the chosen worlds at every step
-    (time code 0 is the reset state, time code k the state after step k)."""
+    """Reset ``env``, then run ``policy`` for at most ``steps`` policy steps, recording the chosen worlds at every
+    step (time code 0 is the reset state, time code k the state after step k). Recording stops once every chosen
+    world has finished its first episode; a finished world is not sampled any more (its last step ends in the
+    auto-reset, so the file holds each episode up to the state before its final step, and no reset jump)."""
     if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
         raise ValueError(f"steps must be a positive integer, got {steps!r}")
     obs = env.reset()
     writer = SceneWriter(env, path, worlds)
-    writer.record()
+    chosen = torch.tensor(writer.worlds, device=env.device)
+    finished = torch.zeros(len(writer.worlds), dtype=torch.bool, device=env.device)
+    writer.record(pending=~finished)
     for _ in range(steps):
-        obs, *_ = env.step(policy(obs))
-        writer.record()
+        obs, _, terminated, truncated, _ = env.step(policy(obs))
+        finished |= (terminated | truncated)[chosen]
+        writer.record(pending=~finished)
+        if bool(finished.all()):
+            break
     return writer.save()
 
 
