@@ -443,11 +443,3 @@ class PickPlaceEnv:
             array.assign(state[name])
         self._needs_reset = False
         return self.obs
-
-    # ----------------------------------------------------------------------------------------------------------
-    # helpers for tools and tests
-
-    def body_positions(self) -> np.ndarray:
-        """Copy of every body's world position, (N, bodies_per_world, 3) [m]. Host copy: not for the step loop."""
-        body_q = self.state.body_q.numpy().reshape(self.num_envs, self.index.bodies_per_world, 7)
-        return body_q[..., :3].copy()

@@ -21,7 +21,6 @@ class GripKinematics:
         with open(robot_urdf_path(), "rb") as f:
             urdf = f.read()
         self.chain = pk.build_serial_chain_from_urdf(urdf, "grip_site").to(device=device, dtype=dtype)
-        self.dof = len(self.chain.get_joint_parameter_names())
 
     def pose_and_jacobian(self, arm_q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Grip-site pose and Jacobian.
