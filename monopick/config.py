@@ -28,6 +28,11 @@ class EnvConfig:
     """Camera back end: ``"warp"`` (ours) or ``"newton"`` (Newton's SensorCamera, the reference)."""
     fov_deg: float = 75.0
     """Horizontal field of view of the camera [deg]."""
+    depth: bool = False
+    """Also return ``obs["depth"]`` (N, H, W) float32 [m along the view axis, 0 where nothing is hit]; ``"warp"``
+    renderer only. For inspection: the paper's policy never sees depth, and the networks do not read it."""
+    shadows: bool = False
+    """Hard shadows in the ``"warp"`` renderer."""
     episode_length: int = 300
     """Time limit in policy steps."""
     policy_dt: float = 1.0 / 60.0
@@ -97,6 +102,8 @@ class EnvConfig:
             raise ValueError(f"EnvConfig.policy_dt must be > 0, got {self.policy_dt}")
         if self.renderer not in RENDERERS:
             raise ValueError(f"EnvConfig.renderer must be one of {RENDERERS}, got {self.renderer!r}")
+        if (self.depth or self.shadows) and self.renderer != "warp":
+            raise ValueError("EnvConfig.depth and EnvConfig.shadows need renderer='warp'")
         if len(self.action_scale) != 6 or len(self.reward_weights) != 4:
             raise ValueError("EnvConfig.action_scale needs 6 numbers and reward_weights 4")
         if 2.0 * self.cube_xy_range * 2**0.5 < self.min_cube_separation:

@@ -6,6 +6,7 @@ Contract (N = ``num_envs``, H = W = ``image_size``, K = :data:`STATE_DIM`; every
     obs["rgb"]    uint8   (N, 3, H, W)  eye-in-hand camera
     obs["cpe"]    float32 (N, 3)        grip-site position in the robot-base frame [m] (pytorch-kinematics FK)
     obs["state"]  float32 (N, K)        privileged state, layout in :mod:`monopick.kernels.observe`
+    obs["depth"]  float32 (N, H, W)     only with ``EnvConfig(depth=True)``: inspection, never a policy input
     obs, reward, terminated, truncated, info = env.step(actions)   # actions float32 (N, 7) in [-1, 1]
 
 Actions: ``actions[:, :3]`` move the grip site by ``action_scale[:3]`` metres per step along the base axes,
@@ -143,7 +144,9 @@ class PickPlaceEnv:
             self._init_buffers()
             self._init_params()
             self.kinematics = GripKinematics(self.device)
-            self.camera = make_camera(cfg.renderer, self.model, cfg.image_size, cfg.image_size, cfg.fov_deg)
+            self.camera = make_camera(
+                cfg.renderer, self.model, cfg.image_size, cfg.image_size, cfg.fov_deg, cfg.depth, cfg.shadows
+            )
             self._graph = self._capture_physics() if self.wp_device.is_cuda else None
         self._needs_reset = True
 
@@ -174,6 +177,8 @@ class PickPlaceEnv:
             return torch.zeros(*shape, dtype=dtype, device=dev)
 
         self.obs = {"rgb": zeros(n, 3, s, s, dtype=torch.uint8), "cpe": zeros(n, 3), "state": zeros(n, STATE_DIM)}
+        if self.cfg.depth:
+            self.obs["depth"] = zeros(n, s, s)
         self.reward = zeros(n)
         self.terminated = zeros(n, dtype=torch.bool)
         self.truncated = zeros(n, dtype=torch.bool)
@@ -396,7 +401,7 @@ class PickPlaceEnv:
         self.obs["cpe"].copy_(position)
         self._jacobian.copy_(jacobian)
         self._gather(self._wp["obs_state"])
-        self.camera.render(self.state, self._camera_poses, self._wp["obs_rgb"])
+        self.camera.render(self.state, self._camera_poses, self._wp["obs_rgb"], self._wp.get("obs_depth"))
 
     @property
     def episode_step(self) -> torch.Tensor:

@@ -41,7 +41,9 @@ class NewtonCamera:
         )
         self.packed = self.sensor.allocate_image_color(model.world_count, width, height)
 
-    def render(self, state: newton.State, camera_poses: wp.array, rgb_out: wp.array) -> None:
+    def render(
+        self, state: newton.State, camera_poses: wp.array, rgb_out: wp.array, depth_out: wp.array | None = None
+    ) -> None:
         """Render every world's view into ``rgb_out`` (N, 3, H, W) uint8; ``camera_poses`` (N,) world transforms."""
         # The sensor ray-casts against the model's shape BVH, which follows the bodies only when refitted.
         self.model.bvh_refit_shapes(state)
@@ -50,22 +52,30 @@ class NewtonCamera:
 
 
 class WarpCamera:
-    """Our ray caster (:mod:`monopick.camera`) behind the same interface."""
+    """Our ray caster (:mod:`monopick.camera`) behind the same interface, with optional depth and shadows."""
 
-    def __init__(self, model: newton.Model, width: int, height: int, fov_deg: float) -> None:
+    def __init__(
+        self, model: newton.Model, width: int, height: int, fov_deg: float, depth: bool = False, shadows: bool = False
+    ) -> None:
         from .camera import RayCastCamera
 
-        self.camera = RayCastCamera(model, width=width, height=height, fov_deg=fov_deg)
+        self.camera = RayCastCamera(model, width=width, height=height, fov_deg=fov_deg, depth=depth, shadows=shadows)
 
-    def render(self, state: newton.State, camera_poses: wp.array, rgb_out: wp.array) -> None:
-        """Render every world's view into ``rgb_out`` (N, 3, H, W) uint8; ``camera_poses`` (N,) world transforms."""
-        self.camera.render(state.body_q, camera_poses, rgb_out)
+    def render(
+        self, state: newton.State, camera_poses: wp.array, rgb_out: wp.array, depth_out: wp.array | None = None
+    ) -> None:
+        """Render every world's view into ``rgb_out`` (N, 3, H, W) uint8 and, if given, ``depth_out`` (N, H, W)."""
+        self.camera.render(state.body_q, camera_poses, rgb_out, depth_out)
 
 
-def make_camera(name: str, model: newton.Model, width: int, height: int, fov_deg: float) -> NewtonCamera | WarpCamera:
-    """The camera back end called ``name`` (one of :data:`RENDERERS`)."""
+def make_camera(
+    name: str, model: newton.Model, width: int, height: int, fov_deg: float, depth: bool = False, shadows: bool = False
+) -> NewtonCamera | WarpCamera:
+    """The camera back end called ``name`` (one of :data:`RENDERERS`); depth and shadows need ``"warp"``."""
     if name == "newton":
+        if depth or shadows:
+            raise ValueError("the 'newton' renderer here renders colour only, without shadows")
         return NewtonCamera(model, width, height, fov_deg)
     if name == "warp":
-        return WarpCamera(model, width, height, fov_deg)
+        return WarpCamera(model, width, height, fov_deg, depth=depth, shadows=shadows)
     raise ValueError(f"unknown renderer {name!r}; choose one of {RENDERERS}")

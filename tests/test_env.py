@@ -1,7 +1,9 @@
 """The environment API on Warp's CPU device: shapes, determinism, bad input, physics resets."""
 
+import numpy as np
 import pytest
 import torch
+import warp as wp
 
 from monopick import EnvConfig, PickPlaceEnv
 from monopick.env import INFO_KEYS
@@ -132,3 +134,19 @@ def test_blown_up_world_is_reset_alone_and_counted(env):
     assert env.episode_step.tolist() == [2, 0]
     _, _, _, truncated, info = env.step(torch.zeros(2, 7))
     assert not truncated.any() and info["physics_resets"].tolist() == [0, 1]
+
+
+def test_optional_depth_matches_the_table_plane_at_the_image_centre():
+    env = make_env(renderer="warp", depth=True, image_size=33)
+    obs = env.reset()
+    assert obs["depth"].shape == (2, 33, 33) and obs["depth"].dtype == torch.float32
+    pose = env.state.body_q.numpy().reshape(2, -1, 7)[:, env.index.camera].astype(np.float64)
+    for world in range(2):
+        rotation = np.array(wp.quat_to_matrix(wp.quat(*pose[world, 3:]))).reshape(3, 3)
+        forward = -rotation[:, 2]  # the camera looks along its -z
+        distance = -pose[world, 2] / forward[2]  # ray from the camera to the table top (z = 0)
+        hit = pose[world, :3] + distance * forward
+        assert abs(hit[0]) < 0.4 and abs(hit[1] - 0.8) < 0.4  # the centre pixel sees the table
+        assert float(obs["depth"][world, 16, 16]) == pytest.approx(distance, abs=2e-3)
+    with pytest.raises(ValueError, match="renderer='warp'"):
+        make_env(renderer="newton", depth=True)
