@@ -3,7 +3,8 @@
 The graph takes the raw observations the env gives and returns the deterministic action (the Gaussian mean, clipped
 to [-1, 1]); input normalisation is inside it:
 
-- pixels mode: inputs ``rgb`` uint8 (N, 3, H, W) and ``cpe`` float32 (N, 3);
+- pixels mode: inputs ``rgb`` uint8 (N, 3k, H, W) (k = the policy's frame stack, oldest image first) and ``cpe``
+  float32 (N, 3);
 - state mode: input ``state`` float32 (N, K).
 
 Output ``actions`` float32 (N, 7). N is dynamic.
@@ -48,7 +49,7 @@ def load_actor(path: str | Path) -> tuple[ActorGraph, dict[str, torch.Tensor]]:
     model.eval()
     graph = ActorGraph(model)
     examples = {
-        "rgb": torch.randint(0, 256, (2, 3, size, size), dtype=torch.uint8),
+        "rgb": torch.randint(0, 256, (2, 3 * cfg.frame_stack, size, size), dtype=torch.uint8),
         "cpe": torch.randn(2, 3),
         "state": torch.randn(2, state_dim or STATE_DIM),
     }

@@ -13,6 +13,7 @@ import torch
 
 from .env import PickPlaceEnv
 from .expert import ScriptedExpert
+from .frames import FrameHistory
 
 Policy = Callable[[dict[str, torch.Tensor]], torch.Tensor]
 BUILT_IN = ("expert", "random", "zero")
@@ -46,9 +47,12 @@ def load_trained(path: str | Path, env: PickPlaceEnv) -> Policy:
     except RuntimeError as error:
         raise ValueError(f"{path} does not fit a {ppo_cfg.obs_mode} policy for this env: {error}") from error
     model.eval()
+    history = FrameHistory(ppo_cfg.frame_stack, env.obs["rgb"]) if ppo_cfg.frame_stack > 1 else None
 
     @torch.no_grad()
     def act(obs: dict[str, torch.Tensor]) -> torch.Tensor:
+        if history is not None:
+            obs = dict(obs, rgb=history.push(obs["rgb"], env.episode_step == 0))
         return model.actor_mean(model.normalize_obs(obs)).clamp(-1.0, 1.0)
 
     return act

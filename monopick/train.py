@@ -274,11 +274,14 @@ def train(argv: list[str] | None = None) -> Path:
     leader = rank == 0
 
     from .env import PickPlaceEnv
+    from .frames import FrameStack
     from .rl.ppo import PPO
     from .rl.runner import Runner
 
     torch.manual_seed(ppo_cfg.seed)
     env = PickPlaceEnv(env_cfg)
+    if ppo_cfg.frame_stack > 1:
+        env = FrameStack(env, ppo_cfg.frame_stack)
     ppo = PPO.from_env(ppo_cfg, env)
     ppo.sample_generator.manual_seed(ppo_cfg.seed * 2 + 1 + 7919 * rank)  # each rank explores differently
     runner = Runner(env, ppo)

@@ -61,6 +61,8 @@ class PPOConfig:
     """pixels mode only: the critic is an MLP on the privileged obs['state'] instead of a copy of the actor's network"""
     channels_last: bool = False
     """run the CNN in channels_last memory format (usually faster on GPUs with tensor cores)"""
+    frame_stack: int = 1
+    """pixels mode: how many of the latest eye-in-hand images the CNN sees, stacked on channels (1 = the paper)"""
     init_log_std: float = 0.0
     """initial value of the learned, state-independent log standard deviation of the Gaussian policy"""
 
@@ -119,7 +121,7 @@ class PPOConfig:
             choices = _literal_choices(hints[f.name])
             if choices is not None and value not in choices:
                 raise ConfigError(f"{f.name}={value!r} is not one of {list(choices)}")
-        positive_ints = ("horizon", "mini_epochs", "num_minibatches")
+        positive_ints = ("horizon", "mini_epochs", "num_minibatches", "frame_stack")
         for name in positive_ints:
             if int(getattr(self, name)) < 1:
                 raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")

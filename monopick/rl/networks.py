@@ -103,14 +103,14 @@ def _mlp(in_dim: int, hidden: Sequence[int]) -> nn.Sequential:
 
 
 class ConvEncoder(nn.Module):
-    """uint8 image (B, 3, H, W) -> features (B, preset.image_fc)."""
+    """uint8 image (B, C, H, W) -> features (B, preset.image_fc); C = 3 x stacked frames."""
 
-    def __init__(self, preset: CnnPreset, image_size: int, channels_last: bool = False) -> None:
+    def __init__(self, preset: CnnPreset, image_size: int, channels_last: bool = False, channels: int = 3) -> None:
         super().__init__()
         if image_size < MIN_IMAGE_SIZE:
             raise ValueError(f"image_size must be >= {MIN_IMAGE_SIZE}, got {image_size}")
         layers: list[nn.Module] = []
-        in_ch = 3
+        in_ch = channels
         for out_ch, k, s, p in preset.convs:
             layers.append(nn.Conv2d(in_ch, out_ch, kernel_size=k, stride=s, padding=p))
             if preset.max_pool:
@@ -120,7 +120,7 @@ class ConvEncoder(nn.Module):
         layers.append(nn.Flatten())
         self.convs = nn.Sequential(*layers)
         with torch.no_grad():
-            flat = self.convs(torch.zeros(1, 3, image_size, image_size)).shape[1]
+            flat = self.convs(torch.zeros(1, channels, image_size, image_size)).shape[1]
         self.flat_dim = int(flat)
         self.fc = nn.Sequential(nn.Linear(self.flat_dim, preset.image_fc), nn.ELU())
         self.out_dim = preset.image_fc
@@ -204,7 +204,7 @@ class ActorCritic(nn.Module):
         if pixels:
             preset = PRESETS[cfg.network]
             assert image_size is not None
-            self.actor_encoder = ConvEncoder(preset, image_size, cfg.channels_last)
+            self.actor_encoder = ConvEncoder(preset, image_size, cfg.channels_last, 3 * cfg.frame_stack)
             self.actor_trunk: nn.Module = _TwoBranchTrunk(self.actor_encoder.out_dim, cpe_dim, preset)
             feat = preset.head[-1]
         else:
@@ -220,7 +220,7 @@ class ActorCritic(nn.Module):
             assert image_size is not None and self.actor_encoder is not None
             self.shared_encoder = preset.share_encoder
             if not self.shared_encoder:
-                self.critic_encoder = ConvEncoder(preset, image_size, cfg.channels_last)
+                self.critic_encoder = ConvEncoder(preset, image_size, cfg.channels_last, 3 * cfg.frame_stack)
             self.critic_trunk = _TwoBranchTrunk(self.actor_encoder.out_dim, cpe_dim, preset)
             cfeat = preset.head[-1]
         self.mu = nn.Linear(feat, self.action_dim)

@@ -227,7 +227,7 @@ class PPO:
         for k in m.obs_keys:
             if k == "rgb":
                 assert m.image_size is not None
-                spec[k] = ((3, m.image_size, m.image_size), torch.uint8)
+                spec[k] = ((3 * self.cfg.frame_stack, m.image_size, m.image_size), torch.uint8)
             elif k == "cpe":
                 spec[k] = ((m.cpe_dim,), torch.float32)
             else:
