@@ -478,3 +478,21 @@ def test_no_host_sync_in_rollout_and_update(obs_mode: str) -> None:
         torch.cuda.set_sync_debug_mode("default")
     assert all(v.device.type == "cuda" and v.dim() == 0 for v in metrics.values())
     assert np.isfinite(metrics["actor_loss"].item())
+
+
+def test_random_shift_crops_a_replicate_padded_image_per_sample(rng):
+    from monopick.rl.ppo import random_shift
+
+    images = torch.from_numpy(rng.integers(0, 256, (6, 3, 9, 11), dtype=np.uint8))
+    generator = torch.Generator().manual_seed(int(rng.integers(2**31)))
+    assert random_shift(images, 0, generator) is images
+    state = generator.get_state()
+    shifted = random_shift(images, 2, generator)
+    generator.set_state(state)
+    offsets = torch.randint(0, 5, (2, 6), generator=generator)
+    padded = torch.nn.functional.pad(images.float(), (2, 2, 2, 2), mode="replicate")
+    assert shifted.dtype == torch.uint8 and shifted.shape == images.shape
+    for b in range(6):
+        dy, dx = int(offsets[0, b]), int(offsets[1, b])
+        assert torch.equal(shifted[b], padded[b, :, dy : dy + 9, dx : dx + 11].to(torch.uint8)), b
+    assert not torch.equal(shifted, images)  # 25 offsets per image: identity for all 6 would be a bug

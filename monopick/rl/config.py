@@ -63,6 +63,8 @@ class PPOConfig:
     """run the CNN in channels_last memory format (usually faster on GPUs with tensor cores)"""
     frame_stack: int = 1
     """pixels mode: how many of the latest eye-in-hand images the CNN sees, stacked on channels (1 = the paper)"""
+    augment_shift: int = 0
+    """pixels mode: in the update, shift each image by up to this many pixels (replicate padding; 0 = off)"""
     init_log_std: float = 0.0
     """initial value of the learned, state-independent log standard deviation of the Gaussian policy"""
 
@@ -122,6 +124,8 @@ class PPOConfig:
             if choices is not None and value not in choices:
                 raise ConfigError(f"{f.name}={value!r} is not one of {list(choices)}")
         positive_ints = ("horizon", "mini_epochs", "num_minibatches", "frame_stack")
+        if self.augment_shift < 0:
+            raise ConfigError(f"augment_shift must be >= 0, got {self.augment_shift}")
         for name in positive_ints:
             if int(getattr(self, name)) < 1:
                 raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")

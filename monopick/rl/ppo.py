@@ -56,6 +56,7 @@ from .normalize import RunningMeanStd
 from .storage import Minibatch, ObsSpec, RolloutStorage
 
 __all__ = [
+    "random_shift",
     "PPO",
     "ActOutput",
     "METRIC_NAMES",
@@ -123,6 +124,21 @@ def adaptive_lr(
     lr = torch.where(kl > 2.0 * threshold, lr / factor, lr)
     lr = torch.where(kl < 0.5 * threshold, lr * factor, lr)
     return lr.clamp(lr_min, lr_max)
+
+
+def random_shift(images: torch.Tensor, shift: int, generator: torch.Generator) -> torch.Tensor:
+    """Translate each image of ``images`` (B, C, H, W) by its own random offset in [-shift, shift] pixels along
+    each axis, filling with the edge pixels (the random-shift augmentation of DrQ / RAD). Same dtype out."""
+    if shift <= 0:
+        return images
+    b, _, h, w = images.shape
+    padded = nn.functional.pad(images.float(), (shift, shift, shift, shift), mode="replicate")
+    offsets = torch.randint(0, 2 * shift + 1, (2, b), generator=generator, device=images.device)
+    rows = offsets[0, :, None] + torch.arange(h, device=images.device)
+    cols = offsets[1, :, None] + torch.arange(w, device=images.device)
+    batch = torch.arange(b, device=images.device)[:, None, None]
+    shifted = padded.permute(0, 2, 3, 1)[batch, rows[:, :, None], cols[:, None, :]]  # (B, H, W, C)
+    return shifted.permute(0, 3, 1, 2).to(images.dtype).contiguous()
 
 
 def explained_variance(values: torch.Tensor, returns: torch.Tensor) -> torch.Tensor:
@@ -273,7 +289,10 @@ class PPO:
     # ---------------------------------------------------------------- update
     def _minibatch_step(self, mb: Minibatch) -> torch.Tensor:
         cfg = self.cfg
-        mu, v = self.model(self.model.normalize_obs(mb.obs))
+        obs = mb.obs
+        if cfg.augment_shift > 0 and "rgb" in obs:
+            obs = dict(obs, rgb=random_shift(obs["rgb"], cfg.augment_shift, self.minibatch_generator))
+        mu, v = self.model(self.model.normalize_obs(obs))
         log_std = self.model.log_std
         ratio = torch.exp(gaussian_log_prob(mb.actions, mu, log_std) - mb.log_probs)
         adv = mb.advantages
