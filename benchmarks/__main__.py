@@ -34,7 +34,7 @@ def _commands(name: str, num_envs: list[int], sizes: list[int], device: str | No
         return [[*py, "-m", "benchmarks.physics", *dev, "--num-envs", *ns, *(["--steps", "5"] if quick else [])]]
     if name == "render":
         sizes_arg = ["--sizes", *(str(s) for s in sizes)]
-        return [[*py, "benchmarks/render.py", "--scene", "monopick", *dev, "--num-envs", *ns, *sizes_arg]
+        return [[*py, "-m", "benchmarks.render", "--scene", "monopick", *dev, "--num-envs", *ns, *sizes_arg]
                 + (["--repeats", "2", "--warmup", "1"] if quick else [])]  # fmt: skip
     if name == "env_step":
         steps = ["--steps", "3", "--warmup", "1", "--repeats", "1"] if quick else []

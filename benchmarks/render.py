@@ -5,8 +5,8 @@ world once per frame; Newton's frame also refits its shape BVH (it must, wheneve
 separately. Warm-up frames are excluded; each repeat synchronises the device, runs a batch of frames,
 synchronises again and takes the wall time; the median repeat is reported.
 
-    python benchmarks/render.py                                        # CPU defaults, about a minute
-    python benchmarks/render.py --num-envs 256 1024 4096 16384 --sizes 64 128   # GPU sweep
+    python -m benchmarks.render                                        # CPU defaults, about a minute
+    python -m benchmarks.render --num-envs 256 1024 4096 16384 --sizes 64 128   # GPU sweep
 """
 
 from __future__ import annotations
@@ -14,8 +14,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import statistics
-import time
 from collections.abc import Callable
 
 import newton
@@ -23,6 +21,7 @@ import numpy as np
 import warp as wp
 from newton.sensors import SensorCamera
 
+from benchmarks.common import median_seconds
 from monopick.camera import RayCastCamera, look_at
 
 
@@ -105,23 +104,12 @@ def camera_poses(eyes: np.ndarray, targets: np.ndarray, device: wp.context.Devic
 
 
 def time_frames(frame: Callable[[], None], device: wp.context.Device, repeats: int, warmup: int) -> float:
-    """Median wall time of one frame [s] over ``repeats`` batches, each long enough to time reliably."""
+    """Median wall time of one frame [s] over ``repeats`` batches, each long enough (~50 ms) to time reliably."""
     for _ in range(warmup):
         frame()
-    wp.synchronize_device(device)
-    start = time.perf_counter()
-    frame()
-    wp.synchronize_device(device)
-    batch = max(1, min(100, math.ceil(0.05 / max(time.perf_counter() - start, 1e-6))))
-    samples = []
-    for _ in range(repeats):
-        wp.synchronize_device(device)
-        start = time.perf_counter()
-        for _ in range(batch):
-            frame()
-        wp.synchronize_device(device)
-        samples.append((time.perf_counter() - start) / batch)
-    return statistics.median(samples)
+    single = median_seconds(frame, device, steps=1, warmup=0, repeats=1)
+    batch = max(1, min(100, math.ceil(0.05 / max(single, 1e-6))))
+    return median_seconds(frame, device, steps=batch, warmup=0, repeats=repeats) / batch
 
 
 def bench(args: argparse.Namespace, num_envs: int, size: int, device: wp.context.Device) -> dict:
