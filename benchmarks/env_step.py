@@ -4,7 +4,7 @@
     python -m benchmarks.env_step --device cpu --num-envs 16
 
 Actions are uniform random (drawn on the device), so episodes run to the time limit and resets are part of the
-measurement.
+measurement. As in training, the per-step NaN check on actions (a host sync) is off unless ``--validate-actions``.
 """
 
 from __future__ import annotations
@@ -19,7 +19,13 @@ from monopick import EnvConfig, PickPlaceEnv
 
 
 def measure(num_envs: int, args: argparse.Namespace) -> dict:
-    cfg = EnvConfig(num_envs=num_envs, device=args.device, image_size=args.image_size, renderer=args.renderer)
+    cfg = EnvConfig(
+        num_envs=num_envs,
+        device=args.device,
+        image_size=args.image_size,
+        renderer=args.renderer,
+        validate_actions=args.validate_actions,
+    )
     cuda = cfg.resolved_device().startswith("cuda")
     free_before = torch.cuda.mem_get_info()[0] if cuda else 0
     start = time.perf_counter()
@@ -53,6 +59,9 @@ def main() -> None:
     parser.add_argument("--num-envs", type=int, nargs="+", default=[1, 4, 16])
     parser.add_argument("--image-size", type=int, default=64)
     parser.add_argument("--renderer", default="warp", choices=("warp", "newton"))
+    parser.add_argument(
+        "--validate-actions", action="store_true", help="keep the per-step NaN check (a host sync), as a user env has"
+    )
     parser.add_argument("--steps", type=int, default=20)
     parser.add_argument("--warmup", type=int, default=5)
     parser.add_argument("--repeats", type=int, default=3)

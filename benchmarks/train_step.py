@@ -22,7 +22,9 @@ from monopick.rl.runner import Runner
 
 
 def measure(mode: str, network: str, args: argparse.Namespace) -> dict:
-    env = PickPlaceEnv(EnvConfig(num_envs=args.num_envs, device=args.device, image_size=args.image_size))
+    env = PickPlaceEnv(
+        EnvConfig(num_envs=args.num_envs, device=args.device, image_size=args.image_size, validate_actions=False)
+    )
     cfg = PPOConfig(obs_mode=mode, network=network, horizon=args.horizon)
     runner = Runner(env, PPO.from_env(cfg, env))
     for _ in range(args.warmup):

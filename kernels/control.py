@@ -3,7 +3,7 @@
 For world ``w`` with grip-site Jacobian ``J`` (6 x 6, linear rows first, base frame, from pytorch-kinematics) and
 action ``a`` (7 numbers, clipped to [-1, 1]):
 
-- twist ``x = a[0:6] * action_scale`` (m, rad per policy step);
+- twist ``x = a[0:6] * action_scale`` (m, rad per policy step), non-finite entries taken as 0;
 - arm step ``dq = J^T (J J^T + damping^2 I)^-1 x``, each joint's step clipped to ``step_limit`` (its velocity limit
   times the policy period);
 - position targets ``q + dq`` and velocity targets ``dq / policy_dt`` for the arm's drives;
@@ -76,7 +76,10 @@ def actions_to_targets(
     jac = mat66()
     twist = vec6()
     for i in range(6):
-        twist[i] = wp.clamp(actions_in[world, i], -1.0, 1.0) * params.action_scale[i]
+        a = actions_in[world, i]
+        if not wp.isfinite(a):  # the env checks on the host unless told not to; never feed NaN to the drives
+            a = 0.0
+        twist[i] = wp.clamp(a, -1.0, 1.0) * params.action_scale[i]
         for j in range(6):
             jac[i, j] = jacobian_in[world, i, j]
     jjt = jac * wp.transpose(jac)

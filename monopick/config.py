@@ -33,6 +33,9 @@ class EnvConfig:
     renderer only. For inspection: the paper's policy never sees depth, and the networks do not read it."""
     shadows: bool = False
     """Hard shadows in the ``"warp"`` renderer."""
+    validate_actions: bool = True
+    """Raise on NaN / inf actions before simulating. Costs one device-to-host sync per step; with False, non-finite
+    entries act as 0 (the arm holds still) and training loops keep the GPU queue full."""
     episode_length: int = 300
     """Time limit in policy steps."""
     policy_dt: float = 1.0 / 60.0

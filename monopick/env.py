@@ -288,7 +288,7 @@ class PickPlaceEnv:
             raise ValueError(f"actions must have shape ({self.num_envs}, {ACTION_DIM}), got {tuple(actions.shape)}")
         if actions.device != self.device:
             raise ValueError(f"actions are on {actions.device}, the environment on {self.device}")
-        if not bool(torch.isfinite(actions).all()):
+        if self.cfg.validate_actions and not bool(torch.isfinite(actions).all()):
             bad = (~torch.isfinite(actions)).any(dim=1).nonzero().flatten().tolist()
             raise ValueError(f"actions contain NaN or inf (envs {bad[:10]}{'...' if len(bad) > 10 else ''})")
 

@@ -68,13 +68,13 @@ PRESETS: dict[str, dict[str, Any]] = {
     },
     "gpu": {
         "doc": "the pixel policy (paper's network) on 4096 GPU envs, 64x64",
-        "env": {"num_envs": 4096, "image_size": 64},
+        "env": {"num_envs": 4096, "image_size": 64, "validate_actions": False},
         "ppo": {"obs_mode": "pixels", "network": "paper"},
         "iterations": 2000,
     },
     "gpu-state": {
         "doc": "the privileged MLP baseline on 4096 GPU envs",
-        "env": {"num_envs": 4096, "image_size": 8},
+        "env": {"num_envs": 4096, "image_size": 8, "validate_actions": False},
         "ppo": {"obs_mode": "state"},
         "iterations": 1000,
     },

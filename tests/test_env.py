@@ -150,3 +150,17 @@ def test_optional_depth_matches_the_table_plane_at_the_image_centre():
         assert float(obs["depth"][world, 16, 16]) == pytest.approx(distance, abs=2e-3)
     with pytest.raises(ValueError, match="renderer='warp'"):
         make_env(renderer="newton", depth=True)
+
+
+def test_unvalidated_non_finite_actions_hold_the_arm_still():
+    env = make_env(validate_actions=False)
+    env.reset()
+    env.step(torch.zeros(2, 7))
+    before = env.obs["cpe"].clone()
+    actions = torch.zeros(2, 7)
+    actions[0, :6] = float("nan")
+    actions[1, 2] = float("inf")
+    for _ in range(3):
+        obs, reward, *_ = env.step(actions)
+    assert torch.isfinite(obs["state"]).all() and torch.isfinite(reward).all()
+    torch.testing.assert_close(obs["cpe"], before, atol=5e-3, rtol=0)
