@@ -32,9 +32,9 @@ from tqdm import tqdm
 from .camera import look_at
 from .env import PickPlaceEnv
 from .kernels.observe import STATE_SLICES
+from .policy import Policy
 from .render import make_camera
 
-Policy = Callable[[dict[str, torch.Tensor]], torch.Tensor]
 FAILURE_CAUSES = ("never_grasped", "purple_knocked_off", "dropped", "rolled_off", "timed_out")
 PAPER_ROWS = (
     {"policy": "paper: pixels + CPE (reported)", "grasp": 149, "lift_align": 149, "stack": 147, "episodes": 150,

@@ -33,25 +33,15 @@ class ActorGraph(nn.Module):
 
 def load_actor(path: str | Path) -> tuple[ActorGraph, dict[str, torch.Tensor]]:
     """The actor of a ``policy.pt`` / ``checkpoint.pt`` on the CPU and example inputs of batch size 2."""
-    from .rl.config import PPOConfig
-    from .rl.networks import ActorCritic
-    from .train import POLICY_FORMAT, load_checkpoint
-
-    data = load_checkpoint(path, kind=POLICY_FORMAT)
-    cfg = PPOConfig(**data["ppo_config"])
-    size = data["env_config"]["image_size"]
-    weights = data["model"] if "model" in data else data["ppo"]["model"]
-    state_dim = weights["normalizers.state.mean"].shape[0] if "normalizers.state.mean" in weights else None
     from .kernels.observe import STATE_DIM
+    from .policy import load_actor_critic
 
-    model = ActorCritic(cfg, 7, image_size=size if cfg.obs_mode == "pixels" else None, state_dim=state_dim or STATE_DIM)
-    model.load_state_dict(weights)
-    model.eval()
+    model, cfg, size = load_actor_critic(path)
     graph = ActorGraph(model)
     examples = {
         "rgb": torch.randint(0, 256, (2, 3 * cfg.frame_stack, size, size), dtype=torch.uint8),
         "cpe": torch.randn(2, 3),
-        "state": torch.randn(2, state_dim or STATE_DIM),
+        "state": torch.randn(2, STATE_DIM),
     }
     return graph, {k: examples[k] for k in graph.keys}
 

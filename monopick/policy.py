@@ -11,12 +11,34 @@ from pathlib import Path
 
 import torch
 
-from .env import PickPlaceEnv
+from .env import ACTION_DIM, PickPlaceEnv
 from .expert import ScriptedExpert
 from .frames import FrameHistory
+from .kernels.observe import STATE_DIM
+from .rl.config import PPOConfig
 
 Policy = Callable[[dict[str, torch.Tensor]], torch.Tensor]
 BUILT_IN = ("expert", "random", "zero")
+
+
+def load_actor_critic(path: str | Path) -> tuple[torch.nn.Module, PPOConfig, int]:
+    """The networks of a ``policy.pt`` or ``checkpoint.pt`` written by ``monopick train``, on the CPU in eval mode,
+    with their PPO config and the image size they were trained on."""
+    from .rl.networks import ActorCritic
+    from .train import POLICY_FORMAT, load_checkpoint
+
+    data = load_checkpoint(path, kind=POLICY_FORMAT)
+    ppo_cfg = PPOConfig(**data["ppo_config"])
+    image_size = data["env_config"]["image_size"]
+    model = ActorCritic(
+        ppo_cfg, ACTION_DIM, image_size=image_size if ppo_cfg.obs_mode == "pixels" else None, state_dim=STATE_DIM
+    )
+    weights = data["model"] if "model" in data else data["ppo"]["model"]
+    try:
+        model.load_state_dict(weights)
+    except RuntimeError as error:
+        raise ValueError(f"{path} does not fit a {ppo_cfg.obs_mode} policy of this env: {error}") from error
+    return model.eval(), ppo_cfg, image_size
 
 
 def load_trained(path: str | Path, env: PickPlaceEnv) -> Policy:
@@ -25,28 +47,13 @@ def load_trained(path: str | Path, env: PickPlaceEnv) -> Policy:
     Raises ``ValueError`` naming both sides when the checkpoint was trained for another observation mode or image
     size than ``env`` provides.
     """
-    from .rl.config import PPOConfig
-    from .rl.networks import ActorCritic
-    from .train import POLICY_FORMAT, load_checkpoint
-
-    data = load_checkpoint(path, kind=POLICY_FORMAT)
-    ppo_cfg = PPOConfig(**data["ppo_config"])
-    trained_size = data["env_config"]["image_size"]
+    model, ppo_cfg, trained_size = load_actor_critic(path)
     if ppo_cfg.obs_mode == "pixels" and trained_size != env.image_size:
         raise ValueError(
             f"{path} was trained on {trained_size}x{trained_size} images ({ppo_cfg.obs_mode} mode); "
             f"this env renders {env.image_size}x{env.image_size}: pass --image-size {trained_size}"
         )
-    model = ActorCritic(
-        ppo_cfg, env.action_dim, image_size=env.image_size if ppo_cfg.obs_mode == "pixels" else None,
-        state_dim=env.state_dim,
-    ).to(env.device)  # fmt: skip
-    weights = data["model"] if "model" in data else data["ppo"]["model"]
-    try:
-        model.load_state_dict(weights)
-    except RuntimeError as error:
-        raise ValueError(f"{path} does not fit a {ppo_cfg.obs_mode} policy for this env: {error}") from error
-    model.eval()
+    model = model.to(env.device)
     history = FrameHistory(ppo_cfg.frame_stack, env.obs["rgb"]) if ppo_cfg.frame_stack > 1 else None
 
     @torch.no_grad()
