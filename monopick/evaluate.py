@@ -127,20 +127,24 @@ def run_episodes(
     obs = env.reset()
     bar = tqdm(total=episodes, desc="episodes", unit="ep", disable=not progress)
     counted = 0
-    step = 0
     while counted < episodes:
         obs, _, terminated, truncated, info = env.step(policy(obs))
         ended = terminated | truncated
         counted_now = ended & (episode_of_env >= 0)
-        slots = episode_of_env[counted_now]
-        cause = classify_failures(info["final_state"], info["grasped"], info["lifted_aligned"], info["stacked"], env)
-        for name in ("grasped", "lifted_aligned", "stacked"):
-            getattr(records, name)[slots] = info[name][counted_now]
-        records.steps[slots] = info["episode_steps"][counted_now]
-        records.reward[slots] = info["episode_return"][counted_now]
-        records.cause[slots] = cause[counted_now]
-        records.env_index[slots] = env_ids[counted_now]
-        records.seen[slots] += 1
+        if bool(counted_now.any()):  # most steps end no counted episode: skip the bookkeeping
+            slots = episode_of_env[counted_now]
+            final = info["final_state"]
+            cause = classify_failures(final, info["grasped"], info["lifted_aligned"], info["stacked"], env)
+            for name in ("grasped", "lifted_aligned", "stacked"):
+                getattr(records, name)[slots] = info[name][counted_now]
+            records.steps[slots] = info["episode_steps"][counted_now]
+            records.reward[slots] = info["episode_return"][counted_now]
+            records.cause[slots] = cause[counted_now]
+            records.env_index[slots] = env_ids[counted_now]
+            records.seen[slots] += 1
+            now = int((records.seen > 0).sum())
+            bar.update(now - counted)
+            counted = now
         if on_step is not None:
             on_step(obs, episode_of_env, ended, info)
         # The next episode numbers go to the envs that just ended, in env order.
@@ -148,11 +152,6 @@ def run_episodes(
         assigned = torch.where(candidates < episodes, candidates, -1)
         episode_of_env = torch.where(ended, assigned, episode_of_env)
         next_episode = next_episode + ended.long().sum()
-        step += 1
-        if step % 10 == 0 or bool(counted_now.any()):
-            now = int((records.seen > 0).sum())
-            bar.update(now - counted)
-            counted = now
     bar.close()
     if not bool((records.seen == 1).all()):
         raise RuntimeError("episode accounting: an episode was recorded more than once")
