@@ -198,6 +198,13 @@ def build_parser(ppo_defaults: PPOConfig | None = None) -> argparse.ArgumentPars
     parser.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint.pt")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.add_argument(
+        "--max-minutes",
+        type=float,
+        default=None,
+        help="stop after the iteration that passes this much wall-clock time in this process, checkpointed, with "
+        "policy.pt and plots written as at the end; --resume continues (for runs split across time-limited jobs)",
+    )
+    parser.add_argument(
         "--gpus", type=int, default=1, help="data-parallel over K GPUs of this host (re-launches under torchrun)"
     )
     parser.add_argument(
@@ -312,8 +319,12 @@ def train(argv: list[str] | None = None) -> Path:
 
     progress = tqdm(range(start_iteration, iterations), desc=f"train {args.preset}", disable=args.quiet or not leader)
     iteration = start_iteration
+    deadline = None if args.max_minutes is None else time.perf_counter() + 60.0 * args.max_minutes
     try:
         for iteration in progress:
+            out_of_time = deadline is not None and time.perf_counter() > deadline
+            if deadline is not None and distributed.agree_any(out_of_time, env_cfg.resolved_device()):
+                break
             metrics = runner.train_iteration()
             if (iteration + 1) % args.checkpoint_every == 0:
                 save(iteration + 1)
@@ -330,7 +341,8 @@ def train(argv: list[str] | None = None) -> Path:
             steps_done = runner.env_steps // env.num_envs
             if args.watch and steps_done // args.watch > (steps_done - ppo_cfg.horizon) // args.watch:
                 save_png(mosaic(runner.obs["rgb"]), out / "watch" / f"mosaic_{steps_done:07d}.png", scale=2)
-        iteration = iterations
+        else:
+            iteration = iterations
     except KeyboardInterrupt:
         save(iteration)
         if log is not None:
@@ -354,7 +366,8 @@ def train(argv: list[str] | None = None) -> Path:
     log.close()
     plots = plot_run(out)
     steps_total = runner.env_steps * distributed.world_size()
-    print(f"done: {iteration} iterations, {steps_total} env steps; {out} ({', '.join(p.name for p in plots)})")
+    ended = "done" if iteration == iterations else f"time limit (--resume continues to {iterations})"
+    print(f"{ended}: {iteration} iterations, {steps_total} env steps; {out} ({', '.join(p.name for p in plots)})")
     return out
 
 

@@ -62,6 +62,15 @@ def all_reduce_sum_(tensor: torch.Tensor) -> torch.Tensor:
     return tensor
 
 
+def agree_any(flag: bool, device: str) -> bool:
+    """True on every rank when ``flag`` is True on any rank (so all ranks stop at the same iteration); ``device`` is
+    this rank's torch device (NCCL reduces CUDA tensors)."""
+    if not active():
+        return flag
+    vote = torch.tensor([float(flag)], device=device)
+    return bool(all_reduce_sum_(vote).item() > 0)
+
+
 def average_gradients(parameters: list[nn.Parameter]) -> None:
     """Average the gradients of ``parameters`` over ranks, in one flat all-reduce."""
     if not active():
