@@ -8,11 +8,11 @@ python3 -m pip install -q --no-deps --no-build-isolation -e . > "$OUT/pip.log" 2
 nvidia-smi --query-gpu=name,driver_version --format=csv,noheader
 git log --oneline -1 2>/dev/null
 quiet() { grep -v "^Module\|^Warp\|CUDA Toolkit\|Devices:\|\"cpu\"\|\"cuda:0\"\|Kernel cache\|/root/.cache" | tee -a "$OUT/all.log"; }
-date +%T; timeout 240 python3 -m monopick.cli demo --policy expert --num-envs 256 --device cuda --json --quiet --out "$OUT/demo256" 2>&1 | quiet
-date +%T; timeout 120 python3 -m monopick.cli eval --policy expert --episodes 150 --device cuda --out "$OUT/eval" --quiet 2>&1 | quiet
-date +%T; timeout 60 python3 -m benchmarks.step_profile --device cuda --num-envs 4096 --steps 10 2>&1 | quiet | tail -11
-date +%T; timeout 200 python3 -m benchmarks --gpu --only env_step physics render --num-envs 1024 4096 16384 --sizes 64 128 --out "$OUT/bench" 2>&1 | quiet | tail -40
-date +%T; timeout 100 python3 -m benchmarks.train_step --device cuda --num-envs 4096 --modes pixels state --networks paper fast 2>&1 | quiet | tail -6
-date +%T; NCCL_NVLS_ENABLE=0 timeout 60 torchrun --standalone --nproc-per-node 1 -m monopick.train --preset gpu-state \
+date +%T; timeout 200 python3 -m monopick.cli demo --policy expert --num-envs 256 --device cuda --json --quiet --out "$OUT/demo256" 2>&1 | quiet
+date +%T; timeout 90 python3 -m monopick.cli eval --policy expert --episodes 150 --device cuda --out "$OUT/eval" --quiet 2>&1 | quiet
+date +%T; timeout 45 python3 -m benchmarks.step_profile --device cuda --num-envs 4096 --steps 10 2>&1 | quiet | tail -11
+date +%T; timeout 150 python3 -m benchmarks --gpu --only env_step physics render --num-envs 1024 4096 16384 --sizes 64 128 --out "$OUT/bench" 2>&1 | quiet | tail -40
+date +%T; timeout 80 python3 -m benchmarks.train_step --device cuda --num-envs 4096 --modes pixels state --networks paper fast 2>&1 | quiet | tail -6
+date +%T; NCCL_NVLS_ENABLE=0 timeout 40 python3 -m torch.distributed.run --standalone --nproc-per-node 1 -m monopick.train --preset gpu-state \
   --iterations 5 --out "$OUT/torchrun1" --quiet 2>&1 | quiet | tail -3
 date +%T
