@@ -1,21 +1,22 @@
-"""A scripted pick-and-stack expert: the proof that physics, controller and success flags work.
+"""A scripted pick-and-stack expert: the proof that physics, controller and success flags work, and the teacher
+that DAgger distils into the eye-in-hand policy.
 
-It reads only ``obs["state"]`` and answers in the policy's action space. Every env runs its own copy of the phase
-machine below, batched in torch; an env whose episode just started (``env.episode_step == 0``) starts over.
+It reads only ``obs["state"]`` and answers in the policy's action space. It keeps no memory: every decision is a
+function of the current state (besides the finger yaw chosen at the episode's first step, a function of the scene),
+so a student that imitates it never meets two answers for one observation. Per env, the first rule that holds wins:
 
-======== ============================================================== ======================================
-phase    target of the grip site                                        leaves when
-======== ============================================================== ======================================
-APPROACH ``approach_height`` above the white cube, fingers across it,   within ``tolerance`` (position, yaw)
-         gripper open
-DESCEND  the white cube's centre                                        within ``tolerance``
-GRASP    stay, gripper closing                                          after ``grasp_steps``
-LIFT     straight up to ``carry_clearance`` above the stacking height   within ``tolerance`` (height)
-CARRY    the white cube ``carry_clearance`` above its stacking pose     within ``tolerance`` (xy)
-PLACE    the white cube at its stacking pose (+ ``place_gap``)          within ``tolerance``
-RELEASE  stay, gripper opening                                          after ``release_steps``
-RETREAT  ``approach_height`` above the white cube                       never
-======== ============================================================== ======================================
+========== ===================================================== ============================== ========
+situation  test on the state                                     target of the grip site        gripper
+========== ===================================================== ============================== ========
+stacked    white cube resting on the purple one                  stay until open, then rise     open
+in hand    cube at the grip centre, fingers closed on its width  lift, carry above, place       closed
+at cube    grip centre at the cube centre, fingers not shut      stay                           closed
+missed     fingers shut on nothing                               rise                           open
+approach   otherwise                                             a funnel over the white cube   open
+========== ===================================================== ============================== ========
+
+The approach funnel aims ``min(funnel_slope * (xy error + yaw error * yaw_slope), approach_height)`` above the cube's
+centre: the hand comes down only as it lines up, and a cube knocked aside or dropped is approached again.
 """
 
 from __future__ import annotations
@@ -29,36 +30,43 @@ from .env import PickPlaceEnv
 from .kernels.observe import STATE_SLICES
 from .kinematics import quat_to_matrix, rotation_error
 
-APPROACH, DESCEND, GRASP, LIFT, CARRY, PLACE, RELEASE, RETREAT = range(8)
-PHASE_NAMES = ("approach", "descend", "grasp", "lift", "carry", "place", "release", "retreat")
-
 
 @dataclass
 class ExpertConfig:
     """Gains and waypoints of :class:`ScriptedExpert` (m, rad, policy steps)."""
 
     approach_height: float = 0.10
-    """Height above the white cube's centre from which the gripper descends."""
+    """Highest point of the approach funnel above the white cube's centre (also the retreat height)."""
+    funnel_slope: float = 2.0
+    """Height of the funnel per metre of misalignment."""
+    yaw_slope: float = 0.1
+    """Metres of misalignment one radian of finger-yaw error counts as."""
     carry_clearance: float = 0.05
     """Extra height above the stacking pose while carrying."""
     place_gap: float = 0.004
     """The white cube is let go this far above resting on the purple one."""
-    tolerance: float = 0.006
-    """Position error that ends a move phase."""
-    yaw_tolerance: float = 0.05
-    """Yaw error that ends the approach."""
+    grasp_radius: float = 0.012
+    """Open fingers start closing once the grip centre is this close to the white cube's centre (closing ones go on
+    within ``hold_radius``)."""
+    hold_radius: float = 0.03
+    """The cube counts as in the hand while its centre is this close to the grip centre (and the fingers are shut
+    on its width)."""
+    align_tolerance: float = 0.006
+    """xy error of the held cube over the purple one below which it is lowered."""
+    stack_tolerance: tuple[float, float] = (0.01, 0.006)
+    """(xy, z) error of the white cube's rest pose on the purple one that counts as placed."""
     gain: float = 0.3
     """Fraction of the remaining error asked for per step."""
     max_speed: float = 0.025
     """Largest grip-site move per step (1.5 m/s at 60 Hz)."""
     carry_speed: float = 0.015
-    """Largest move per step while carrying the cube sideways."""
+    """Largest move per step while the cube is in the hand."""
+    slow_speed: float = 0.005
+    """Largest move per step near a cube (the last ``slow_zone`` of a descent)."""
+    slow_zone: float = 0.03
+    """Height above the white cube (or above the stacking pose) below which moves are slow."""
     max_in_hand_offset: float = 0.02
     """Largest correction for the held cube sitting off the grip centre."""
-    slow_speed: float = 0.005
-    """Largest move per step when descending onto a cube."""
-    grasp_steps: int = 10
-    release_steps: int = 10
 
 
 def yaw_of(quat_xyzw: torch.Tensor) -> torch.Tensor:
@@ -84,81 +92,85 @@ class ScriptedExpert:
         self.env = env
         self.cfg = cfg or ExpertConfig()
         n, dev = env.num_envs, env.device
-        self.phase = torch.zeros(n, dtype=torch.long, device=dev)
-        self.phase_steps = torch.zeros(n, dtype=torch.long, device=dev)
-        self.grip_yaw = torch.zeros(n, device=dev)
+        self.reference_yaw = torch.zeros(n, device=dev)
         spec = env.cfg.scene
+        self.white_size = spec.white_size
         self.stack_height = 0.5 * (spec.white_size + spec.purple_size)
         self.pos_scale, self.rot_scale = env.action_scale[:3], env.action_scale[3:]
         self.up = torch.tensor((0.0, 0.0, 1.0), device=dev)
+
+    def state_dict(self) -> dict[str, torch.Tensor]:
+        """The finger-yaw reference of every env (for an exact resume of training that queries the expert)."""
+        return {"reference_yaw": self.reference_yaw}
+
+    def load_state_dict(self, state: dict[str, torch.Tensor]) -> None:
+        self.reference_yaw.copy_(state["reference_yaw"])
 
     def __call__(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
         state = obs["state"]
         s = STATE_SLICES
         white, purple, grip = state[:, s["white_pos"]], state[:, s["purple_pos"]], state[:, s["grip_pos"]]
+        opening = state[:, s["fingers"]].sum(1)
         grip_rot = quat_to_matrix(state[:, s["grip_quat"]])
-        cfg = self.cfg
+        cfg, up = self.cfg, self.up
 
-        started = self.env.episode_step == 0
-        self.phase = torch.where(started, APPROACH, self.phase)
-        self.phase_steps = torch.where(started, 0, self.phase_steps)
-        # Fingers across the white cube: its yaw plus the multiple of 90 deg nearest the hand's current finger axis.
+        # Fingers across the white cube: its yaw plus the multiple of 90 deg nearest the finger axis the hand had at
+        # the episode's first step (a function of the scene, unlike the current hand's yaw).
         current_yaw = torch.atan2(grip_rot[:, 1, 1], grip_rot[:, 0, 1])
+        self.reference_yaw = torch.where(self.env.episode_step == 0, current_yaw, self.reference_yaw)
         cube_yaw = yaw_of(state[:, s["white_quat"]])
         quarter = math.pi / 2
-        nearest = cube_yaw + quarter * torch.round((current_yaw - cube_yaw) / quarter)
-        self.grip_yaw = torch.where(self.phase <= DESCEND, nearest, self.grip_yaw)
+        across = cube_yaw + quarter * torch.round((self.reference_yaw - cube_yaw) / quarter)
 
-        up = self.up
-        # Lift, carry and place aim the held cube, not the grip site, so a cube that sits off-centre in the hand
-        # still lands; the correction is bounded so a dropped cube cannot send the arm after it.
-        in_hand = grip - white
-        in_hand = in_hand * torch.clamp(
-            cfg.max_in_hand_offset / in_hand.norm(dim=1, keepdim=True).clamp_min(1e-9), max=1.0
+        to_cube = white - grip
+        rest_on_purple = purple + up * self.stack_height
+        stacked = ((white - rest_on_purple)[:, :2].norm(dim=1) < cfg.stack_tolerance[0]) & (
+            (white - rest_on_purple)[:, 2].abs() < cfg.stack_tolerance[1]
         )
-        stack_pose = purple + up * (self.stack_height + cfg.place_gap) + in_hand
-        carry_pose = stack_pose + up * cfg.carry_clearance
-        lift_pose = torch.cat((grip[:, :2], carry_pose[:, 2:]), 1)
-        targets = torch.stack(
-            (
-                white + up * cfg.approach_height,  # APPROACH
-                white,  # DESCEND
-                grip,  # GRASP
-                lift_pose,  # LIFT
-                carry_pose,  # CARRY
-                stack_pose,  # PLACE
-                grip,  # RELEASE
-                white + up * cfg.approach_height,  # RETREAT
-            ),
-            1,
+        shut_on_cube = (opening > 0.5 * self.white_size) & (opening < 0.95 * self.white_size)
+        in_hand = ~stacked & (to_cube.norm(dim=1) < cfg.hold_radius) & shut_on_cube
+        opened = opening > 1.75 * self.white_size
+        reach = torch.where(opened, cfg.grasp_radius, cfg.hold_radius)
+        at_cube = ~stacked & ~in_hand & (to_cube.norm(dim=1) < reach) & (opening > 0.5 * self.white_size)
+        missed = ~stacked & ~in_hand & ~at_cube & (opening < 0.5 * self.white_size)
+
+        # Approach: a funnel that lowers the target as the hand lines up over the cube.
+        yaw_error = torch.remainder(current_yaw - across + math.pi, 2 * math.pi).sub(math.pi).abs()
+        misalignment = to_cube[:, :2].norm(dim=1) + cfg.yaw_slope * yaw_error
+        funnel = (cfg.funnel_slope * misalignment).clamp(max=cfg.approach_height).unsqueeze(1)
+        target = white + up * funnel
+        # In hand: aim the held cube (not the grip site) so a cube off-centre in the hand still lands; the correction
+        # is bounded so a slipping cube cannot send the arm after it.
+        in_hand_offset = -to_cube * torch.clamp(
+            cfg.max_in_hand_offset / to_cube.norm(dim=1, keepdim=True).clamp_min(1e-9), max=1.0
         )
-        target = targets.gather(1, self.phase.view(-1, 1, 1).expand(-1, 1, 3)).squeeze(1)
+        place = rest_on_purple + up * cfg.place_gap + in_hand_offset
+        carry = place + up * cfg.carry_clearance
+        aligned = (white - rest_on_purple)[:, :2].norm(dim=1) < cfg.align_tolerance
+        high_enough = white[:, 2] > rest_on_purple[:, 2] + 0.5 * cfg.carry_clearance
+        lift = torch.cat((grip[:, :2], carry[:, 2:]), 1)
+        carrying = torch.where(aligned.unsqueeze(1), place, torch.where(high_enough.unsqueeze(1), carry, lift))
+        target = torch.where(in_hand.unsqueeze(1), carrying, target)
+        # Stacked: hold still while the fingers open, then rise; missed: rise while opening.
+        rise = white + up * cfg.approach_height
+        target = torch.where(at_cube.unsqueeze(1), white, target)
+        target = torch.where((stacked & ~opened).unsqueeze(1), grip, target)
+        target = torch.where((stacked & opened).unsqueeze(1), rise, target)
+        target = torch.where(missed.unsqueeze(1), torch.cat((grip[:, :2], rise[:, 2:]), 1), target)
+
         error = target - grip
-        rot_error = rotation_error(downward_grip(self.grip_yaw), grip_rot)
-
-        distance = error.norm(dim=1)
-        xy_distance = error[:, :2].norm(dim=1)
-        phase_steps = self.phase_steps + 1
-        advance = torch.zeros_like(started)
-        advance |= (self.phase == APPROACH) & (distance < cfg.tolerance) & (rot_error.norm(dim=1) < cfg.yaw_tolerance)
-        advance |= (self.phase == DESCEND) & (distance < cfg.tolerance)
-        advance |= (self.phase == GRASP) & (phase_steps >= cfg.grasp_steps)
-        advance |= (self.phase == LIFT) & (error[:, 2].abs() < cfg.tolerance)
-        advance |= (self.phase == CARRY) & (xy_distance < cfg.tolerance)
-        advance |= (self.phase == PLACE) & (distance < cfg.tolerance)
-        advance |= (self.phase == RELEASE) & (phase_steps >= cfg.release_steps)
-        advance &= self.phase < RETREAT
-        self.phase = self.phase + advance.long()
-        self.phase_steps = torch.where(advance, 0, phase_steps)
-
-        slow = (self.phase == DESCEND) | (self.phase == PLACE)
-        speed = torch.where(self.phase == CARRY, cfg.carry_speed, cfg.max_speed)
-        speed = torch.where(slow, cfg.slow_speed, speed).unsqueeze(1)
+        near_cube = (to_cube[:, :2].norm(dim=1) < 2.0 * cfg.grasp_radius) & (-to_cube[:, 2] < cfg.slow_zone)
+        near_place = in_hand & aligned & (white[:, 2] < rest_on_purple[:, 2] + cfg.slow_zone)
+        just_gripped = in_hand & (white[:, 2] < 0.5 * self.white_size + cfg.slow_zone)
+        speed = torch.where(in_hand, cfg.carry_speed, cfg.max_speed)
+        speed = torch.where((near_cube & ~in_hand) | near_place | just_gripped, cfg.slow_speed, speed).unsqueeze(1)
         step = error * cfg.gain
         step = step * torch.clamp(speed / step.norm(dim=1, keepdim=True).clamp_min(1e-9), max=1.0)
+        hand_yaw = torch.where(in_hand | stacked, current_yaw, across)
+        rot_error = rotation_error(downward_grip(hand_yaw), grip_rot)
+
         actions = torch.empty(state.shape[0], 7, device=state.device)
         actions[:, :3] = step / self.pos_scale
         actions[:, 3:6] = (rot_error * cfg.gain * 2.0 / self.rot_scale).clamp(-0.2, 0.2)
-        closed = (self.phase >= GRASP) & (self.phase <= PLACE)
-        actions[:, 6] = torch.where(closed, -1.0, 1.0)
+        actions[:, 6] = torch.where(in_hand | at_cube, -1.0, 1.0)
         return actions.clamp(-1.0, 1.0)

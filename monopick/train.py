@@ -38,7 +38,7 @@ POLICY_FORMAT = "monopick-policy-1"
 CSV_COLUMNS = (
     "iteration", "env_steps", "wall_s", "steps_per_s", "episode_reward", "episode_length",
     "grasp_rate", "lift_align_rate", "stack_rate", "r_dis", "r_lif", "r_ali", "r_sta",
-    "actor_loss", "critic_loss", "kl", "clip_fraction", "entropy", "lr",
+    "actor_loss", "critic_loss", "kl", "clip_fraction", "entropy", "lr", "teacher_share",
 )  # fmt: skip
 _FROM_RUNNER = {
     "episode_reward": "episode/episode_return",
@@ -77,6 +77,42 @@ PRESETS: dict[str, dict[str, Any]] = {
         "env": {"num_envs": 4096, "image_size": 8, "validate_actions": False},
         "ppo": {"obs_mode": "state"},
         "iterations": 1000,
+    },
+    "paper-pixels": {
+        "doc": "the paper's eye-in-hand policy (RGB + CPE), distilled from the scripted expert by DAgger on 2048 GPU "
+        "envs, 64x64, 2 stacked frames, fast network",
+        "env": {"num_envs": 2048, "image_size": 64, "validate_actions": False},
+        "ppo": {
+            "obs_mode": "pixels",
+            "network": "fast",
+            "frame_stack": 2,
+            "asymmetric_critic": True,
+            "teacher": "expert",
+            "teacher_iterations": 10,
+            "teacher_buffer": 131072,
+            "horizon": 16,
+            "num_minibatches": 8,
+            "mini_epochs": 2,
+            "lr": 5e-4,
+            "lr_schedule": "fixed",
+        },
+        "iterations": 2000,
+    },
+    "paper-state": {
+        "doc": "the privileged MLP baseline (cube centres), distilled from the scripted expert by DAgger on 1024 envs",
+        "env": {"num_envs": 1024, "image_size": 8, "validate_actions": False},
+        "ppo": {
+            "obs_mode": "state",
+            "teacher": "expert",
+            "teacher_iterations": 10,
+            "teacher_buffer": 131072,
+            "horizon": 16,
+            "num_minibatches": 4,
+            "mini_epochs": 4,
+            "lr": 1e-3,
+            "lr_schedule": "fixed",
+        },
+        "iterations": 2000,
     },
 }
 
@@ -281,7 +317,9 @@ def train(argv: list[str] | None = None) -> Path:
     leader = rank == 0
 
     from .env import PickPlaceEnv
+    from .expert import ScriptedExpert
     from .frames import FrameStack
+    from .rl.dagger import DaggerRunner
     from .rl.ppo import PPO
     from .rl.runner import Runner
 
@@ -291,10 +329,12 @@ def train(argv: list[str] | None = None) -> Path:
         env = FrameStack(env, ppo_cfg.frame_stack)
     ppo = PPO.from_env(ppo_cfg, env)
     ppo.sample_generator.manual_seed(ppo_cfg.seed * 2 + 1 + 7919 * rank)  # each rank explores differently
-    runner = Runner(env, ppo)
+    runner = DaggerRunner(env, ppo, ScriptedExpert(env)) if ppo_cfg.teacher == "expert" else Runner(env, ppo)
     start_iteration, wall_offset = 0, 0.0
     if resumed is not None:
         ppo.load_state_dict(resumed["ppo"])
+        if isinstance(runner, DaggerRunner):
+            runner.load_state_dict(resumed["dagger"])
         runner.obs = env.load_state_dict(resumed["env_state"])
         runner.env_steps = resumed["env_steps"]
         start_iteration, wall_offset = resumed["iteration"], resumed["wall_s"]
@@ -313,6 +353,7 @@ def train(argv: list[str] | None = None) -> Path:
                 "ppo_config": ppo_cfg.to_dict(),
                 "ppo": ppo.state_dict(),
                 "env_state": env.state_dict(),
+                "dagger": runner.state_dict() if isinstance(runner, DaggerRunner) else None,
             },
             checkpoint_path,
         )

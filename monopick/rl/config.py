@@ -116,6 +116,15 @@ class PPOConfig:
     normalize_advantage: bool = True
     """normalise advantages to zero mean, unit std within each minibatch"""
 
+    # -------------------------------------------------------- teacher (DAgger)
+    teacher: Literal["none", "expert"] = "none"
+    """'expert': train the actor by DAgger on the scripted expert instead of PPO; it regresses the expert's action
+    (MSE, mini_epochs x num_minibatches Adam steps at fixed lr per iteration) on the states its own actions reach"""
+    teacher_iterations: int = 40
+    """DAgger: the share of steps the expert drives falls linearly from 1 to 0 over this many iterations"""
+    teacher_buffer: int = 262144
+    """DAgger: the aggregated dataset keeps the latest this many (observation, expert action) pairs"""
+
     def __post_init__(self) -> None:
         hints = _type_hints()
         for f in dataclasses.fields(self):
@@ -123,7 +132,7 @@ class PPOConfig:
             choices = _literal_choices(hints[f.name])
             if choices is not None and value not in choices:
                 raise ConfigError(f"{f.name}={value!r} is not one of {list(choices)}")
-        positive_ints = ("horizon", "mini_epochs", "num_minibatches", "frame_stack")
+        positive_ints = ("horizon", "mini_epochs", "num_minibatches", "frame_stack", "teacher_iterations")
         if self.augment_shift < 0:
             raise ConfigError(f"augment_shift must be >= 0, got {self.augment_shift}")
         for name in positive_ints:

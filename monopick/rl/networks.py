@@ -273,9 +273,12 @@ class ActorCritic(nn.Module):
 
     # --------------------------------------------------------- normalisation
     def normalize_obs(self, obs: Obs) -> dict[str, torch.Tensor]:
-        """The entries of ``obs`` this network reads, low-dim ones normalised."""
+        """The entries of ``obs`` this network reads, low-dim ones normalised (the actor's alone are enough for
+        :meth:`actor_mean`)."""
         out: dict[str, torch.Tensor] = {}
         for k in self.obs_keys:
+            if k not in obs and k not in self.actor_keys:
+                continue
             x = obs[k]
             if k != "rgb":
                 x = x.float()
@@ -286,9 +289,10 @@ class ActorCritic(nn.Module):
 
     @torch.no_grad()
     def update_normalizers(self, obs: Obs) -> None:
-        """Merge a batch of raw obs (``(*batch, dim)`` per key) into the input statistics."""
+        """Merge a batch of raw obs (``(*batch, dim)`` per key) into the statistics of the keys ``obs`` holds."""
         for k, rms in self.normalizers.items():
-            rms.update(obs[k])
+            if k in obs:
+                rms.update(obs[k])
 
     # --------------------------------------------------------------- forward
     def _actor_features(self, obs: Obs, image_features: torch.Tensor | None) -> torch.Tensor:

@@ -1,0 +1,169 @@
+"""DAgger: train the actor to imitate a teacher on the states the actor's own actions reach.
+
+PPO from scratch needs tens of millions of steps before the first grasp; a scripted expert that reads the privileged
+state already stacks every cube. DAgger turns it into a teacher for the eye-in-hand actor, which still sees only
+what the paper allows (RGB + CPE; the teacher is not deployed, like an asymmetric critic):
+
+1. roll the envs for ``horizon`` steps; in each step every env is driven by the teacher with probability ``beta``
+   and by the actor's mean action otherwise, and the pair (actor's observation, teacher's action) is stored;
+2. ``beta`` falls linearly from 1 to 0 over ``teacher_iterations`` iterations, so the dataset soon holds the
+   states the actor itself visits, labelled with what the teacher would do there (recoveries included);
+3. the actor regresses the teacher's action with ``mini_epochs * num_minibatches`` Adam steps on minibatches drawn
+   uniformly from the latest ``teacher_buffer`` pairs. The squared error of each action number is divided by that
+   number's variance over the dataset: the gripper command (+-1) would otherwise drown the small pose deltas that
+   decide whether the fingers end up around the cube.
+
+Buffer shapes (C = ``teacher_buffer``): one tensor (C, *shape) per obs entry the actor reads (rgb uint8
+(C, 3k, H, W), cpe or state float32), labels float32 (C, A). Everything stays on the env's device; the only host
+sync is the metrics read-back at the end of an iteration.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import torch
+from torch import nn
+
+from . import distributed
+from .config import ConfigError
+from .ppo import PPO, random_shift
+from .runner import EpisodeStats
+
+Obs = Mapping[str, torch.Tensor]
+Teacher = Callable[[dict[str, torch.Tensor]], torch.Tensor]
+
+
+class DaggerRunner:
+    """env + teacher + the PPO learner's actor, trained by DAgger; the same interface as :class:`Runner`.
+
+    Args:
+        env: follows the env contract (``num_envs``, ``device``, ``reset()``, ``step(actions)``).
+        ppo: the learner whose ``model`` (actor part), ``optimizer`` and generators are used; its config gives the
+            DAgger settings (``teacher_*``, ``horizon``, ``mini_epochs``, ``num_minibatches``, ``lr``).
+        teacher: ``actions = teacher(obs)`` float32 (N, A) in [-1, 1], called once per env step.
+    """
+
+    def __init__(self, env: Any, ppo: PPO, teacher: Teacher) -> None:
+        cfg = ppo.cfg
+        self.env, self.ppo, self.teacher = env, ppo, teacher
+        self.batch_size = cfg.batch_size(env.num_envs)
+        if cfg.teacher_buffer < self.batch_size:
+            raise ConfigError(
+                f"teacher_buffer={cfg.teacher_buffer} must hold at least one iteration's "
+                f"horizon*num_envs = {self.batch_size} pairs"
+            )
+        spec = {k: v for k, v in ppo.obs_spec().items() if k in ppo.model.actor_keys}
+        capacity, device = cfg.teacher_buffer, ppo.device
+        self.buffer = {k: torch.zeros((capacity, *s), dtype=dtype, device=device) for k, (s, dtype) in spec.items()}
+        self.labels = torch.zeros(capacity, ppo.action_dim, device=device)
+        self.stored = 0  # pairs written so far; slot of pair i is i % capacity
+        self.control_generator = torch.Generator(device=device).manual_seed(cfg.seed * 2 + 3)
+        self.stats = EpisodeStats(env.num_envs, device)
+        self.obs: Obs | None = None
+        self.env_steps = 0
+        self._params = list(ppo.model.actor_parameters())
+
+    @property
+    def teacher_share(self) -> float:
+        """Probability that the teacher drives a step in the next iteration (``beta``)."""
+        return max(0.0, 1.0 - self.ppo.iteration / self.ppo.cfg.teacher_iterations)
+
+    def reset(self) -> None:
+        self.obs = self.env.reset()
+
+    def _store(self, obs: Obs, labels: torch.Tensor) -> None:
+        n = labels.shape[0]
+        slots = torch.arange(self.stored, self.stored + n, device=labels.device) % self.labels.shape[0]
+        for k, buf in self.buffer.items():
+            buf[slots] = obs[k]
+        self.labels[slots] = labels
+        self.stored += n
+
+    def _collect(self) -> None:
+        ppo, beta = self.ppo, self.teacher_share
+        obs = self.obs
+        assert obs is not None
+        for _ in range(ppo.cfg.horizon):
+            target = self.teacher(dict(obs)).clamp(-1.0, 1.0)
+            own = ppo.act_deterministic(obs)
+            by_teacher = torch.rand(target.shape[0], 1, generator=self.control_generator, device=target.device) < beta
+            self._store(obs, target)  # before the step: a GPU env overwrites its observation buffers in place
+            obs, reward, terminated, truncated, info = self.env.step(torch.where(by_teacher, target, own))
+            self.stats.update(reward, terminated.bool(), truncated.bool(), info)
+        self.obs = obs
+
+    def _update(self) -> torch.Tensor:
+        ppo, cfg, model = self.ppo, self.ppo.cfg, self.ppo.model
+        filled = min(self.stored, self.labels.shape[0])
+        newest = torch.arange(self.stored - self.batch_size, self.stored, device=ppo.device) % self.labels.shape[0]
+        model.update_normalizers({k: buf[newest] for k, buf in self.buffer.items() if k != "rgb"})
+        for group in ppo.optimizer.param_groups:
+            group["lr"].fill_(cfg.lr)
+        minibatch = self.batch_size // cfg.num_minibatches
+        weights = 1.0 / (self.labels[:filled].var(0) + 1e-4)
+        losses = []
+        for _ in range(cfg.mini_epochs * cfg.num_minibatches):
+            index = torch.randint(filled, (minibatch,), generator=ppo.minibatch_generator, device=ppo.device)
+            obs = {k: buf[index] for k, buf in self.buffer.items()}
+            if cfg.augment_shift > 0 and "rgb" in obs:
+                obs["rgb"] = random_shift(obs["rgb"], cfg.augment_shift, ppo.minibatch_generator)
+            error = model.actor_mean(model.normalize_obs(obs)) - self.labels[index]
+            loss = (error.square() * weights).mean()
+            ppo.optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            distributed.average_gradients(self._params)
+            if cfg.max_grad_norm > 0:
+                nn.utils.clip_grad_norm_(self._params, cfg.max_grad_norm)
+            ppo.optimizer.step()
+            losses.append(loss.detach())
+        ppo.iteration += 1
+        return torch.stack(losses).mean()
+
+    def train_iteration(self) -> dict[str, float]:
+        """One collection + one regression; metrics as floats (``actor_loss``: the variance-weighted imitation MSE)."""
+        if self.obs is None:
+            self.reset()
+        share = self.teacher_share
+        t0 = time.perf_counter()
+        self._collect()
+        if self.ppo.device.type == "cuda":
+            torch.cuda.synchronize(self.ppo.device)
+        t1 = time.perf_counter()
+        loss = float(self._update())  # the host sync
+        t2 = time.perf_counter()
+        self.env_steps += self.batch_size
+        out = {"actor_loss": loss, "lr": self.ppo.cfg.lr, "teacher_share": share, "env_steps": float(self.env_steps)}
+        out.update({f"episode/{k}": v for k, v in self.stats.pop().items()})
+        out["time/collect_s"] = t1 - t0
+        out["time/update_s"] = t2 - t1
+        out["time/steps_per_s"] = self.batch_size / max(t2 - t0, 1e-9)
+        return out
+
+    def state_dict(self) -> dict[str, Any]:
+        """The dataset and the control RNG (the learner and the env checkpoint themselves)."""
+        filled = min(self.stored, self.labels.shape[0])
+        return {
+            "stored": self.stored,
+            "buffer": {k: buf[:filled] for k, buf in self.buffer.items()},
+            "labels": self.labels[:filled],
+            "control_generator": self.control_generator.get_state(),
+            "stats": (self.stats.episode_return, self.stats.episode_length),
+            "teacher": self.teacher.state_dict() if hasattr(self.teacher, "state_dict") else None,
+        }
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        filled = state["labels"].shape[0]
+        if filled > self.labels.shape[0]:
+            raise ValueError(f"checkpoint holds {filled} DAgger pairs, more than teacher_buffer={self.labels.shape[0]}")
+        self.stored = int(state["stored"])
+        for k, buf in self.buffer.items():
+            buf[:filled] = state["buffer"][k].to(buf.device)
+        self.labels[:filled] = state["labels"].to(self.labels.device)
+        self.control_generator.set_state(torch.as_tensor(state["control_generator"]).cpu())
+        self.stats.episode_return.copy_(state["stats"][0])
+        self.stats.episode_length.copy_(state["stats"][1])
+        if state["teacher"] is not None:
+            self.teacher.load_state_dict(state["teacher"])
