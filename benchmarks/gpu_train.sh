@@ -10,8 +10,8 @@ python3 -m pip install -q --no-deps --no-build-isolation -e . > "$OUT/pip.log" 2
 nvidia-smi --query-gpu=name,driver_version --format=csv,noheader
 git log --oneline -1 2>/dev/null
 date +%T
-python3 -m monopick.train --preset paper-pixels --max-minutes "$MINUTES" --out "$OUT/pixels" --quiet > "$OUT/pixels.log" 2>&1 &
-python3 -m monopick.train --preset paper-state --max-minutes "$MINUTES" --out "$OUT/state" --quiet > "$OUT/state.log" 2>&1 &
+python3 -m monopick.train --preset paper-pixels --max-minutes "$MINUTES" --checkpoint-every 100000 --out "$OUT/pixels" --quiet > "$OUT/pixels.log" 2>&1 &
+python3 -m monopick.train --preset paper-state --max-minutes "$MINUTES" --checkpoint-every 100000 --out "$OUT/state" --quiet > "$OUT/state.log" 2>&1 &
 wait
 date +%T
 tail -n 2 "$OUT/pixels.log" "$OUT/state.log"

@@ -1,0 +1,126 @@
+"""DAgger: the dataset holds exactly what the teacher answered, control passes from teacher to student on schedule,
+the regression fits, and a run resumes exactly; the scripted expert keeps no hidden phase."""
+
+import copy
+
+import pytest
+import torch
+
+from monopick import EnvConfig, PickPlaceEnv
+from monopick.expert import ScriptedExpert
+from monopick.rl.config import ConfigError, PPOConfig
+from monopick.rl.dagger import DaggerRunner
+from monopick.rl.ppo import PPO
+from monopick.train import load_checkpoint, train
+
+STATE_DIM, ACTIONS = 5, 7
+
+
+class CountingEnv:
+    """Env contract with identifiable data: obs["state"][i] = (step, env index, noise...); it records the actions."""
+
+    def __init__(self, num_envs: int, seed: int) -> None:
+        self.num_envs, self.device, self.state_dim, self.action_dim = num_envs, torch.device("cpu"), STATE_DIM, ACTIONS
+        self.generator = torch.Generator().manual_seed(seed)
+        self.steps, self.received = 0, []
+
+    def _obs(self) -> dict[str, torch.Tensor]:
+        state = torch.randn(self.num_envs, STATE_DIM, generator=self.generator)
+        state[:, 0] = self.steps
+        state[:, 1] = torch.arange(self.num_envs)
+        return {"state": state}
+
+    def reset(self) -> dict[str, torch.Tensor]:
+        return self._obs()
+
+    def step(self, actions: torch.Tensor):
+        self.received.append(actions.clone())
+        self.steps += 1
+        zeros = torch.zeros(self.num_envs)
+        done = torch.zeros(self.num_envs, dtype=torch.bool)
+        return self._obs(), zeros, done, done, {}
+
+
+def linear_teacher(weights: torch.Tensor):
+    return lambda obs: torch.tanh(obs["state"] @ weights)
+
+
+def make_runner(rng, num_envs=4, horizon=3, buffer=24, teacher_iterations=2, **overrides):
+    cfg = PPOConfig(
+        obs_mode="state", teacher="expert", horizon=horizon, teacher_buffer=buffer, num_minibatches=1,
+        teacher_iterations=teacher_iterations, seed=int(rng.integers(1000)), **overrides,
+    )  # fmt: skip
+    env = CountingEnv(num_envs, seed=int(rng.integers(1000)))
+    weights = torch.randn(STATE_DIM, ACTIONS, generator=torch.Generator().manual_seed(int(rng.integers(1000))))
+    weights[:2] = 0.0  # the answer depends on the noise columns, not on the counters that grow without bound
+    ppo = PPO(cfg, num_envs, action_dim=ACTIONS, state_dim=STATE_DIM)
+    return DaggerRunner(env, ppo, linear_teacher(weights)), env, weights
+
+
+def test_the_dataset_holds_each_observation_with_the_teachers_answer_and_wraps(rng):
+    runner, env, weights = make_runner(rng, num_envs=4, horizon=3, buffer=24)
+    runner.buffer["state"].fill_(float("nan"))  # poison: every slot read must have been written
+    runner.labels.fill_(float("nan"))
+    for _ in range(3):  # 3 iterations x 12 pairs into 24 slots: the first iteration is overwritten
+        runner.train_iteration()
+    assert runner.stored == 36
+    state, labels = runner.buffer["state"], runner.labels
+    assert torch.isfinite(state).all() and torch.isfinite(labels).all()
+    steps, envs = state[:, 0].long(), state[:, 1].long()
+    assert sorted(zip(steps.tolist(), envs.tolist(), strict=True)) == [(t, i) for t in range(3, 9) for i in range(4)]
+    torch.testing.assert_close(labels, torch.tanh(state @ weights))
+
+
+def test_control_passes_from_teacher_to_student_on_schedule(rng):
+    runner, env, weights = make_runner(rng, teacher_iterations=2, buffer=48)
+    shares = []
+    for _ in range(3):
+        shares.append(runner.teacher_share)
+        runner.train_iteration()
+    student = copy.deepcopy(runner.ppo.model)  # the actor that drives the 4th iteration
+    shares.append(runner.teacher_share)
+    runner.train_iteration()
+    assert shares == [1.0, 0.5, 0.0, 0.0]
+    observed = runner.buffer["state"].view(4, 3, 4, STATE_DIM)  # iteration, step, env
+    for t in range(3):  # share 1: every executed action is the teacher's; share 0: every one is the student's
+        torch.testing.assert_close(env.received[t], torch.tanh(observed[0, t] @ weights))
+        with torch.no_grad():
+            own = student.actor_mean(student.normalize_obs({"state": observed[3, t]})).clamp(-1, 1)
+        torch.testing.assert_close(env.received[9 + t], own)
+        assert not torch.allclose(own, torch.tanh(observed[3, t] @ weights), atol=1e-3)
+
+
+def test_the_student_fits_a_teacher_it_can_represent(rng):
+    runner, env, weights = make_runner(rng, num_envs=32, horizon=8, buffer=2048, mini_epochs=20, lr=3e-3)
+    losses = [runner.train_iteration()["actor_loss"] for _ in range(15)]
+    assert losses[-1] < 0.1 * losses[0], losses
+
+
+def test_a_buffer_smaller_than_one_iteration_is_refused(rng):
+    with pytest.raises(ConfigError, match="teacher_buffer"):
+        make_runner(rng, num_envs=4, horizon=3, buffer=11)
+
+
+def test_the_expert_keeps_no_phase_its_answer_is_a_function_of_the_state():
+    env = PickPlaceEnv(EnvConfig(num_envs=8, device="cpu", seed=3, image_size=8))
+    expert = ScriptedExpert(env)
+    obs = env.reset()
+    for step in range(60):
+        actions = expert(obs)
+        if step in (20, 40, 59):  # mid-approach, grasp / lift, carry: a fresh expert that only knows the yaw agrees
+            fresh = ScriptedExpert(env)
+            fresh.load_state_dict({k: v.clone() for k, v in expert.state_dict().items()})
+            torch.testing.assert_close(fresh(obs), actions, rtol=0, atol=0)
+        obs, *_ = env.step(actions)
+
+
+def test_a_dagger_run_resumes_exactly(tmp_path):
+    argv = ["--preset", "paper-state", "--device", "cpu", "--num-envs", "4", "--quiet", "--ppo-horizon", "4",
+            "--ppo-teacher-buffer", "64", "--ppo-teacher-iterations", "2", "--ppo-mini-epochs", "2"]  # fmt: skip
+    straight = train([*argv, "--iterations", "4", "--out", str(tmp_path / "a")])
+    train([*argv, "--iterations", "2", "--out", str(tmp_path / "b")])
+    resumed = train([*argv, "--iterations", "4", "--out", str(tmp_path / "b"), "--resume"])
+    a, b = load_checkpoint(straight / "checkpoint.pt"), load_checkpoint(resumed / "checkpoint.pt")
+    assert all(torch.equal(a["ppo"]["model"][k], b["ppo"]["model"][k]) for k in a["ppo"]["model"])
+    assert torch.equal(a["dagger"]["labels"], b["dagger"]["labels"])
+    assert a["dagger"]["stored"] == b["dagger"]["stored"] == 64
