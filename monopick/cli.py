@@ -14,8 +14,10 @@ from tqdm import tqdm
 from .config import EnvConfig
 from .env import PickPlaceEnv
 from .evaluate import PAPER_ROWS, FailureRecorder, markdown_table, run_episodes
-from .policy import BUILT_IN, make_policy
+from .policy import BUILT_IN, make_policy, pretrained_paths, trained_image_size
 from .viz import mosaic, save_png
+
+DEFAULT_IMAGE_SIZE = 64
 
 
 def run_demo(args: argparse.Namespace) -> dict:
@@ -24,7 +26,7 @@ def run_demo(args: argparse.Namespace) -> dict:
         num_envs=args.num_envs,
         device=args.device,
         seed=args.seed,
-        image_size=args.image_size,
+        image_size=args.image_size or DEFAULT_IMAGE_SIZE,
         renderer=args.renderer,
         episode_length=args.episode_length,
     )
@@ -78,12 +80,17 @@ def run_demo(args: argparse.Namespace) -> dict:
 def run_eval(args: argparse.Namespace) -> list[dict]:
     """Table 1 for every ``--policy``: exactly ``--episodes`` fresh episodes each; writes JSON and markdown."""
     rows = []
-    for name in args.policy:
+    names = list(args.policy or [])
+    if args.pretrained:
+        names = ["expert", *map(str, pretrained_paths()), *names]
+    if not names:
+        raise ValueError("name at least one --policy, or pass --pretrained")
+    for name in names:
         cfg = EnvConfig(
             num_envs=args.num_envs or min(args.episodes, 256),
             device=args.device,
             seed=args.seed,
-            image_size=args.image_size,
+            image_size=args.image_size or trained_image_size(name) or DEFAULT_IMAGE_SIZE,
             renderer=args.renderer,
         )
         env = PickPlaceEnv(cfg)
@@ -116,7 +123,11 @@ def run_export_usd(args: argparse.Namespace) -> None:
     if not worlds or min(worlds) < 0:
         raise ValueError(f"--worlds must list world indices >= 0, got {args.worlds!r}")
     cfg = EnvConfig(
-        num_envs=max(worlds) + 1, device=args.device, seed=args.seed, image_size=args.image_size, renderer=args.renderer
+        num_envs=max(worlds) + 1,
+        device=args.device,
+        seed=args.seed,
+        image_size=args.image_size or trained_image_size(args.policy or "expert") or DEFAULT_IMAGE_SIZE,
+        renderer=args.renderer,
     )
     env = PickPlaceEnv(cfg)
     if args.policy is None:
@@ -137,7 +148,12 @@ def run_export_onnx(args: argparse.Namespace) -> None:
 def _add_env_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--device", default=None, help="cpu, cuda or cuda:K (default: a GPU if there is one)")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--image-size", type=int, default=64)
+    parser.add_argument(
+        "--image-size",
+        type=int,
+        default=None,
+        help=f"camera image side [px] (default: a checkpoint's own, else {DEFAULT_IMAGE_SIZE})",
+    )
     parser.add_argument("--renderer", default="warp", choices=("warp", "newton"))
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -156,8 +172,9 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--png-scale", type=int, default=2, help="upscale factor of the written mosaics")
     demo.add_argument("--json", action="store_true", help="print the summary as one JSON line")
     evaluate = sub.add_parser("eval", help="the paper's Table 1: grasp / lift & align / stack over N fresh episodes")
+    evaluate.add_argument("--policy", action="append", help=f"one of {BUILT_IN} or a checkpoint path; repeatable")
     evaluate.add_argument(
-        "--policy", action="append", required=True, help=f"one of {BUILT_IN} or a checkpoint path; repeatable"
+        "--pretrained", action="store_true", help="evaluate the expert and the shipped state and pixel policies"
     )
     evaluate.add_argument("--episodes", type=int, default=150)
     evaluate.add_argument("--num-envs", type=int, default=None, help="parallel envs (default: min(episodes, 256))")

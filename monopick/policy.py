@@ -19,6 +19,26 @@ from .rl.config import PPOConfig
 
 Policy = Callable[[dict[str, torch.Tensor]], torch.Tensor]
 BUILT_IN = ("expert", "random", "zero")
+PRETRAINED_DIR = Path(__file__).parent / "pretrained"
+PRETRAINED = ("paper-state.pt", "paper-pixels.pt")
+"""The policies shipped in ``monopick/pretrained`` (``monopick eval --pretrained``): the privileged state baseline
+and the eye-in-hand pixel policy, both trained with ``monopick train --preset paper-state`` / ``paper-pixels``."""
+
+
+def pretrained_paths() -> list[Path]:
+    """The shipped policy files; ``FileNotFoundError`` naming any that is missing from this install."""
+    paths = [PRETRAINED_DIR / name for name in PRETRAINED]
+    missing = [str(p) for p in paths if not p.is_file()]
+    if missing:
+        raise FileNotFoundError(f"pretrained policies missing from this install: {', '.join(missing)}")
+    return paths
+
+
+def trained_image_size(name: str) -> int | None:
+    """The image side a checkpoint file was trained on; ``None`` for the built-in policies."""
+    if name in BUILT_IN:
+        return None
+    return load_actor_critic(name)[2]
 
 
 def load_actor_critic(path: str | Path) -> tuple[torch.nn.Module, PPOConfig, int]:
