@@ -14,7 +14,7 @@ from tqdm import tqdm
 from .config import EnvConfig
 from .env import PickPlaceEnv
 from .evaluate import PAPER_ROWS, FailureRecorder, markdown_table, run_episodes
-from .policy import BUILT_IN, make_policy, pretrained_paths, trained_image_size
+from .policy import BUILT_IN, PRETRAINED_DIR, make_policy, pretrained_paths, trained_image_size
 from .viz import mosaic, save_png
 
 DEFAULT_IMAGE_SIZE = 64
@@ -101,7 +101,8 @@ def run_eval(args: argparse.Namespace) -> list[dict]:
             recorder = FailureRecorder(env, Path(args.out) / "failures" / label, per_cause=args.record_failures)
             policy, on_step = recorder.wrap(policy), recorder.on_step
         records = run_episodes(env, policy, args.episodes, on_step=on_step, progress=not args.quiet)
-        rows.append(records.row(name))
+        shipped = Path(name).parent == PRETRAINED_DIR
+        rows.append(records.row(f"pretrained/{Path(name).name}" if shipped else name))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     table = markdown_table(rows + [dict(r) for r in PAPER_ROWS])

@@ -24,7 +24,7 @@ class ActorGraph(nn.Module):
     def __init__(self, model: nn.Module) -> None:
         super().__init__()
         self.model = model
-        self.keys = list(model.obs_keys)
+        self.keys = list(model.actor_keys)  # an asymmetric critic's privileged state is not an input
 
     def forward(self, *inputs: torch.Tensor) -> torch.Tensor:
         obs = dict(zip(self.keys, inputs, strict=True))

@@ -35,8 +35,9 @@ def pretrained_paths() -> list[Path]:
 
 
 def trained_image_size(name: str) -> int | None:
-    """The image side a checkpoint file was trained on; ``None`` for the built-in policies."""
-    if name in BUILT_IN:
+    """The image side a checkpoint file was trained on; ``None`` for the built-in policies and for names that are no
+    file (:func:`make_policy` says what is wrong with those)."""
+    if name in BUILT_IN or not Path(name).is_file():
         return None
     return load_actor_critic(name)[2]
 

@@ -71,3 +71,11 @@ def test_trained_policy_evaluates_and_mismatched_image_size_is_named(tmp_path, c
     assert cli([*common, "--policy", str(run / "checkpoint.pt"), "--image-size", "64"]) == 2
     err = capsys.readouterr().err
     assert "32x32" in err and "64x64" in err
+
+
+def test_max_minutes_stops_with_a_checkpoint_that_resumes(tmp_path, capsys):
+    run = train([*SMOKE, "--iterations", "3", "--max-minutes", "0", "--out", str(tmp_path / "run")])
+    assert load_checkpoint(run / "checkpoint.pt")["iteration"] == 0 and (run / "policy.pt").is_file()
+    assert "time limit" in capsys.readouterr().out
+    train([*SMOKE, "--iterations", "3", "--out", str(run), "--resume"])
+    assert [r["iteration"] for r in rows(run)] == ["1", "2", "3"]
