@@ -127,7 +127,7 @@ def run_export_usd(args: argparse.Namespace) -> None:
         num_envs=max(worlds) + 1,
         device=args.device,
         seed=args.seed,
-        image_size=args.image_size or trained_image_size(args.policy or "expert") or DEFAULT_IMAGE_SIZE,
+        image_size=args.image_size or trained_image_size(args.policy) or DEFAULT_IMAGE_SIZE,
         renderer=args.renderer,
     )
     env = PickPlaceEnv(cfg)

@@ -10,7 +10,7 @@ situation  test on the state                                     target of the g
 ========== ===================================================== ============================== ========
 stacked    white cube resting on the purple one                  stay until open, then rise     open
 in hand    cube at the grip centre, fingers closed on its width  lift, carry above, place       closed
-at cube    grip centre at the cube centre, fingers not shut      stay                           closed
+at cube    grip centre at the cube centre, fingers not shut      the white cube's centre        closed
 missed     fingers shut on nothing                               rise                           open
 approach   otherwise                                             a funnel over the white cube   open
 ========== ===================================================== ============================== ========
@@ -123,15 +123,16 @@ class ScriptedExpert:
         across = cube_yaw + quarter * torch.round((self.reference_yaw - cube_yaw) / quarter)
 
         to_cube = white - grip
+        cube_distance = to_cube.norm(dim=1, keepdim=True)
         rest_on_purple = purple + up * self.stack_height
-        stacked = ((white - rest_on_purple)[:, :2].norm(dim=1) < cfg.stack_tolerance[0]) & (
-            (white - rest_on_purple)[:, 2].abs() < cfg.stack_tolerance[1]
-        )
+        off_rest = white - rest_on_purple
+        off_rest_xy = off_rest[:, :2].norm(dim=1)
+        stacked = (off_rest_xy < cfg.stack_tolerance[0]) & (off_rest[:, 2].abs() < cfg.stack_tolerance[1])
         shut_on_cube = (opening > 0.5 * self.white_size) & (opening < 0.95 * self.white_size)
-        in_hand = ~stacked & (to_cube.norm(dim=1) < cfg.hold_radius) & shut_on_cube
+        in_hand = ~stacked & (cube_distance.squeeze(1) < cfg.hold_radius) & shut_on_cube
         opened = opening > 1.75 * self.white_size
         reach = torch.where(opened, cfg.grasp_radius, cfg.hold_radius)
-        at_cube = ~stacked & ~in_hand & (to_cube.norm(dim=1) < reach) & (opening > 0.5 * self.white_size)
+        at_cube = ~stacked & ~in_hand & (cube_distance.squeeze(1) < reach) & (opening > 0.5 * self.white_size)
         missed = ~stacked & ~in_hand & ~at_cube & (opening < 0.5 * self.white_size)
 
         # Approach: a funnel that lowers the target as the hand lines up over the cube.
@@ -141,12 +142,10 @@ class ScriptedExpert:
         target = white + up * funnel
         # In hand: aim the held cube (not the grip site) so a cube off-centre in the hand still lands; the correction
         # is bounded so a slipping cube cannot send the arm after it.
-        in_hand_offset = -to_cube * torch.clamp(
-            cfg.max_in_hand_offset / to_cube.norm(dim=1, keepdim=True).clamp_min(1e-9), max=1.0
-        )
+        in_hand_offset = -to_cube * torch.clamp(cfg.max_in_hand_offset / cube_distance.clamp_min(1e-9), max=1.0)
         place = rest_on_purple + up * cfg.place_gap + in_hand_offset
         carry = place + up * cfg.carry_clearance
-        aligned = (white - rest_on_purple)[:, :2].norm(dim=1) < cfg.align_tolerance
+        aligned = off_rest_xy < cfg.align_tolerance
         high_enough = white[:, 2] > rest_on_purple[:, 2] + 0.5 * cfg.carry_clearance
         lift = torch.cat((grip[:, :2], carry[:, 2:]), 1)
         carrying = torch.where(aligned.unsqueeze(1), place, torch.where(high_enough.unsqueeze(1), carry, lift))

@@ -34,10 +34,10 @@ def pretrained_paths() -> list[Path]:
     return paths
 
 
-def trained_image_size(name: str) -> int | None:
-    """The image side a checkpoint file was trained on; ``None`` for the built-in policies and for names that are no
-    file (:func:`make_policy` says what is wrong with those)."""
-    if name in BUILT_IN or not Path(name).is_file():
+def trained_image_size(name: str | None) -> int | None:
+    """The image side a checkpoint file was trained on; ``None`` for no policy, the built-in policies and names that
+    are no file (:func:`make_policy` says what is wrong with those)."""
+    if name is None or name in BUILT_IN or not Path(name).is_file():
         return None
     return load_actor_critic(name)[2]
 

@@ -383,10 +383,10 @@ def train(argv: list[str] | None = None) -> Path:
     progress = tqdm(range(start_iteration, iterations), desc=f"train {args.preset}", disable=args.quiet or not leader)
     iteration = start_iteration
     deadline = None if args.max_minutes is None else time.perf_counter() + 60.0 * args.max_minutes
+    device = env_cfg.resolved_device()
     try:
         for iteration in progress:
-            out_of_time = deadline is not None and time.perf_counter() > deadline
-            if deadline is not None and distributed.agree_any(out_of_time, env_cfg.resolved_device()):
+            if deadline is not None and distributed.agree_any(time.perf_counter() > deadline, device):
                 break
             metrics = runner.train_iteration()
             if (iteration + 1) % args.checkpoint_every == 0:

@@ -155,28 +155,18 @@ def test_minibatch_permutation_follows_generator() -> None:
 
 def test_storage_errors() -> None:
     s = RolloutStorage(2, 3, {"cpe": ((3,), torch.float32)}, action_dim=1)
+
+    def add(obs: dict[str, torch.Tensor]) -> None:
+        s.add(obs, torch.zeros(3, 1), torch.zeros(3), torch.zeros(3), torch.zeros(3, 1), torch.ones(3, 1))
+
     with pytest.raises(ValueError, match=r"2\*3 = 6"):
         next(s.minibatches(4))
     with pytest.raises(KeyError, match="cpe"):
-        s.add(
-            {"state": torch.zeros(3, 3)},
-            torch.zeros(3, 1),
-            torch.zeros(3),
-            torch.zeros(3),
-            torch.zeros(3, 1),
-            torch.ones(3, 1),
-        )
+        add({"state": torch.zeros(3, 3)})
     with pytest.raises(RuntimeError):
         s.add_outcome(torch.zeros(3), torch.zeros(3, dtype=torch.bool))
     for _ in range(2):
-        s.add(
-            {"cpe": torch.zeros(3, 3)},
-            torch.zeros(3, 1),
-            torch.zeros(3),
-            torch.zeros(3),
-            torch.zeros(3, 1),
-            torch.ones(3, 1),
-        )
+        add({"cpe": torch.zeros(3, 3)})
         s.add_outcome(torch.zeros(3), torch.zeros(3, dtype=torch.bool))
     assert s.full
     with pytest.raises(IndexError):

@@ -100,8 +100,6 @@ class DaggerRunner:
         filled = min(self.stored, self.labels.shape[0])
         newest = torch.arange(self.stored - self.batch_size, self.stored, device=ppo.device) % self.labels.shape[0]
         model.update_normalizers({k: buf[newest] for k, buf in self.buffer.items() if k != "rgb"})
-        for group in ppo.optimizer.param_groups:
-            group["lr"].fill_(cfg.lr)
         minibatch = self.batch_size // cfg.num_minibatches
         weights = 1.0 / (self.labels[:filled].var(0) + 1e-4)
         losses = []
