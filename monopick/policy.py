@@ -75,7 +75,9 @@ def load_trained(path: str | Path, env: PickPlaceEnv) -> Policy:
             f"this env renders {env.image_size}x{env.image_size}: pass --image-size {trained_size}"
         )
     model = model.to(env.device)
-    history = FrameHistory(ppo_cfg.frame_stack, env.obs["rgb"]) if ppo_cfg.frame_stack > 1 else None
+    history = None
+    if ppo_cfg.frame_stack > 1:
+        history = FrameHistory(ppo_cfg.frame_stack, env.obs["rgb"], ppo_cfg.frame_stride)
 
     @torch.no_grad()
     def act(obs: dict[str, torch.Tensor]) -> torch.Tensor:

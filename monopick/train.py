@@ -348,7 +348,7 @@ def train(argv: list[str] | None = None) -> Path:
     torch.manual_seed(ppo_cfg.seed)
     env = PickPlaceEnv(env_cfg)
     if ppo_cfg.frame_stack > 1:
-        env = FrameStack(env, ppo_cfg.frame_stack)
+        env = FrameStack(env, ppo_cfg.frame_stack, ppo_cfg.frame_stride)
     ppo = PPO.from_env(ppo_cfg, env)
     ppo.sample_generator.manual_seed(ppo_cfg.seed * 2 + 1 + 7919 * rank)  # each rank explores differently
     runner = DaggerRunner(env, ppo, ScriptedExpert(env)) if ppo_cfg.teacher == "expert" else Runner(env, ppo)

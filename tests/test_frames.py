@@ -23,6 +23,24 @@ def test_history_keeps_the_latest_k_images_oldest_first_and_restarts_per_env():
         FrameHistory(0, frame(0))
 
 
+def test_strided_history_sees_every_stride_th_step_and_restores_from_its_buffer():
+    k, stride, n = 3, 4, 3
+    frame = lambda value: torch.full((n, 3, 2, 2), value, dtype=torch.uint8)  # noqa: E731
+    history = FrameHistory(k, frame(0), stride)
+    history.stacked.fill_(255)  # poison: every slot must be rewritten
+    not_started = torch.zeros(n, dtype=torch.bool)
+    values = torch.randint(0, 200, (20,)).tolist()
+    history.push(frame(values[0]), torch.ones(n, dtype=torch.bool))
+    for t, value in enumerate(values[1:], start=1):
+        stacked = history.push(frame(value), not_started)
+        seen = [values[max(t - stride * (k - 1 - j), 0)] for j in range(k)]  # before step 0: the first image
+        assert [int(stacked[0, 3 * j, 0, 0]) for j in range(k)] == seen
+    restored = FrameHistory(k, frame(0), stride)
+    assert torch.equal(restored.restore(history.recent.clone()), history.stacked)
+    with pytest.raises(ValueError, match="frame stride"):
+        FrameHistory(2, frame(0), 0)
+
+
 def test_frame_stacked_policy_trains_resumes_and_evaluates(tmp_path):
     from monopick.cli import main as cli
     from monopick.train import load_checkpoint, train

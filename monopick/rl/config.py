@@ -63,6 +63,8 @@ class PPOConfig:
     """run the CNN in channels_last memory format (usually faster on GPUs with tensor cores)"""
     frame_stack: int = 1
     """pixels mode: how many of the latest eye-in-hand images the CNN sees, stacked on channels (1 = the paper)"""
+    frame_stride: int = 1
+    """pixels mode: steps between stacked images (the CNN sees steps t, t-s, ..., t-(frame_stack-1)s)"""
     augment_shift: int = 0
     """pixels mode: in the update, shift each image by up to this many pixels (replicate padding; 0 = off)"""
     init_log_std: float = 0.0
@@ -132,7 +134,8 @@ class PPOConfig:
             choices = _literal_choices(hints[f.name])
             if choices is not None and value not in choices:
                 raise ConfigError(f"{f.name}={value!r} is not one of {list(choices)}")
-        positive_ints = ("horizon", "mini_epochs", "num_minibatches", "frame_stack", "teacher_iterations")
+        positive_ints = ("horizon", "mini_epochs", "num_minibatches", "frame_stack", "frame_stride")
+        positive_ints += ("teacher_iterations",)
         if self.augment_shift < 0:
             raise ConfigError(f"augment_shift must be >= 0, got {self.augment_shift}")
         for name in positive_ints:
