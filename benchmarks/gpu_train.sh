@@ -26,7 +26,7 @@ for run in $RUNS; do
 done
 wait
 date +%T
-policies=""
+policies="--policy expert"
 for run in $RUNS; do
   name=${run%%=*}
   echo "$name: $(tail -n 1 "$OUT/$name.log")"
