@@ -197,6 +197,12 @@ def build_parser() -> argparse.ArgumentParser:
     onnx = sub.add_parser("export-onnx", help="export a trained policy's actor to ONNX")
     onnx.add_argument("--policy", required=True, help="policy.pt or checkpoint.pt written by monopick train")
     onnx.add_argument("--out", required=True, help="output .onnx file")
+    compare = sub.add_parser("compare", help="plot several training runs' curves side by side (ablations)")
+    compare.add_argument("runs", nargs="+", help="run folders written by monopick train (each holds metrics.csv)")
+    compare.add_argument("--out", required=True, help="output .png")
+    compare.add_argument(
+        "--metrics", nargs="+", default=["stack_rate", "actor_loss"], help="metrics.csv columns, one panel each"
+    )
     return parser
 
 
@@ -216,6 +222,14 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         if args.command == "export-onnx":
             run_export_onnx(args)
+            return 0
+        if args.command == "compare":
+            from .plots import compare_runs
+
+            for run in args.runs:
+                if not (Path(run) / "metrics.csv").is_file():
+                    raise FileNotFoundError(f"{run} holds no metrics.csv (not a monopick train run folder)")
+            print(compare_runs([Path(r) for r in args.runs], Path(args.out), tuple(args.metrics)))
             return 0
         summary = run_demo(args)
     except (ValueError, TypeError, FileNotFoundError) as error:

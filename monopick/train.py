@@ -30,6 +30,7 @@ import torch
 from tqdm import tqdm
 
 from .config import EnvConfig
+from .plots import plot_run
 from .rl.config import ConfigError, PPOConfig, add_config_arguments, apply_overrides, config_from_args
 from .viz import mosaic, save_png
 
@@ -171,70 +172,6 @@ class MetricLog:
         self.file.close()
         if self.tb is not None:
             self.tb.close()
-
-
-def _smoothed(steps: list[float], values: list[float], window: int) -> tuple[list[float], list[float]]:
-    """The finite points of a column, each the mean of itself and up to ``window - 1`` finite points before it."""
-    points = [(x, y) for x, y in zip(steps, values, strict=True) if math.isfinite(y)]
-    xs = [x for x, _ in points]
-    ys = [y for _, y in points]
-    return xs, [
-        sum(ys[max(0, i - window + 1) : i + 1]) / len(ys[max(0, i - window + 1) : i + 1]) for i in range(len(ys))
-    ]
-
-
-def plot_run(folder: Path) -> list[Path]:
-    """Reward and actor / critic loss over training from ``metrics.csv`` (the paper's Figures 5 and 6).
-
-    Iterations in which no episode ended log no reward or rates; the curves skip them and show a running mean over
-    the last ~2 % of the points. A DAgger run has no critic loss: its right panel shows the teacher's share of control.
-    """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    with (folder / "metrics.csv").open() as f:
-        rows = list(csv.DictReader(f))
-    if not rows:
-        return []
-    steps = [float(r["env_steps"]) for r in rows]
-    window = max(1, len(rows) // 50)
-
-    def column(name: str) -> list[float]:
-        return [float(r[name]) if r.get(name) not in (None, "", "nan") else math.nan for r in rows]
-
-    written = []
-    fig, ax = plt.subplots(figsize=(6, 3.5))
-    ax.plot(*_smoothed(steps, column("episode_reward"), window), label="episode reward")
-    ax.set_xlabel("env steps")
-    ax.set_ylabel("mean episode reward")
-    twin = ax.twinx()
-    for name in ("grasp_rate", "lift_align_rate", "stack_rate"):
-        twin.plot(*_smoothed(steps, column(name), window), "--", label=name.replace("_rate", ""))
-    twin.set_ylabel("success rate")
-    twin.set_ylim(0, 1.02)
-    fig.legend(loc="lower right", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(folder / "reward.png", dpi=120)
-    written.append(folder / "reward.png")
-    dagger = any(math.isfinite(v) for v in column("teacher_share"))
-    panels = (("actor_loss", "imitation loss (variance-weighted MSE)"), ("teacher_share", "teacher's share of control"))
-    if not dagger:
-        panels = (("actor_loss", "actor loss"), ("critic_loss", "critic loss"))
-    fig, axes = plt.subplots(1, 2, figsize=(8, 3.2))
-    for ax, (name, title) in zip(axes, panels, strict=True):
-        xs, ys = _smoothed(steps, column(name), window)
-        ax.plot(xs, ys)
-        if name == "actor_loss" and dagger and ys and min(ys) > 0:
-            ax.set_yscale("log")
-        ax.set_title(title)
-        ax.set_xlabel("env steps")
-    fig.tight_layout()
-    fig.savefig(folder / "losses.png", dpi=120)
-    written.append(folder / "losses.png")
-    plt.close("all")
-    return written
 
 
 def build_parser(ppo_defaults: PPOConfig | None = None) -> argparse.ArgumentParser:

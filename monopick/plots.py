@@ -1,0 +1,112 @@
+"""Training curves from a run folder's ``metrics.csv``: one run's figures, and several runs side by side.
+
+Iterations in which no episode ended log no reward or rates; the curves skip them and show a running mean over the
+last ~2 % of the points.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+
+def read_metrics(folder: Path) -> tuple[list[float], dict[str, list[float]]]:
+    """``(env_steps, {column: values})`` of ``folder / "metrics.csv"``; missing or empty cells are NaN."""
+    with (Path(folder) / "metrics.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    names = rows[0].keys() if rows else ()
+    columns = {
+        name: [float(r[name]) if r.get(name) not in (None, "", "nan") else math.nan for r in rows] for name in names
+    }
+    return columns.get("env_steps", []), columns
+
+
+def _smoothed(steps: list[float], values: list[float], window: int) -> tuple[list[float], list[float]]:
+    """The finite points of a column, each the mean of itself and up to ``window - 1`` finite points before it."""
+    points = [(x, y) for x, y in zip(steps, values, strict=True) if math.isfinite(y)]
+    xs = [x for x, _ in points]
+    ys = [y for _, y in points]
+    return xs, [
+        sum(ys[max(0, i - window + 1) : i + 1]) / len(ys[max(0, i - window + 1) : i + 1]) for i in range(len(ys))
+    ]
+
+
+def plot_run(folder: Path) -> list[Path]:
+    """Reward and actor / critic loss over training (the paper's Figures 5 and 6): ``reward.png``, ``losses.png``.
+
+    A DAgger run has no critic loss: its right panel shows the teacher's share of control.
+    """
+    plt = _pyplot()
+    steps, columns = read_metrics(folder)
+    if not steps:
+        return []
+    window = max(1, len(steps) // 50)
+
+    def column(name: str) -> list[float]:
+        return columns.get(name, [math.nan] * len(steps))
+
+    written = []
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    ax.plot(*_smoothed(steps, column("episode_reward"), window), label="episode reward")
+    ax.set_xlabel("env steps")
+    ax.set_ylabel("mean episode reward")
+    twin = ax.twinx()
+    for name in ("grasp_rate", "lift_align_rate", "stack_rate"):
+        twin.plot(*_smoothed(steps, column(name), window), "--", label=name.replace("_rate", ""))
+    twin.set_ylabel("success rate")
+    twin.set_ylim(0, 1.02)
+    fig.legend(loc="lower right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(folder / "reward.png", dpi=120)
+    written.append(folder / "reward.png")
+    dagger = any(math.isfinite(v) for v in column("teacher_share"))
+    panels = (("actor_loss", "imitation loss (variance-weighted MSE)"), ("teacher_share", "teacher's share of control"))
+    if not dagger:
+        panels = (("actor_loss", "actor loss"), ("critic_loss", "critic loss"))
+    fig, axes = plt.subplots(1, 2, figsize=(8, 3.2))
+    for ax, (name, title) in zip(axes, panels, strict=True):
+        xs, ys = _smoothed(steps, column(name), window)
+        ax.plot(xs, ys)
+        if name == "actor_loss" and dagger and ys and min(ys) > 0:
+            ax.set_yscale("log")
+        ax.set_title(title)
+        ax.set_xlabel("env steps")
+    fig.tight_layout()
+    fig.savefig(folder / "losses.png", dpi=120)
+    written.append(folder / "losses.png")
+    plt.close("all")
+    return written
+
+
+def compare_runs(folders: list[Path], out: Path, metrics: tuple[str, ...] = ("stack_rate", "actor_loss")) -> Path:
+    """One panel per metric, one curve per run folder (labelled with the folder's name), against env steps."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, len(metrics), figsize=(4.2 * len(metrics), 3.4), squeeze=False)
+    for folder in folders:
+        steps, columns = read_metrics(folder)
+        window = max(1, len(steps) // 50)
+        for ax, name in zip(axes[0], metrics, strict=True):
+            if name not in columns:
+                raise ValueError(f"{folder}/metrics.csv has no column {name!r}")
+            ax.plot(*_smoothed(steps, columns[name], window), label=Path(folder).name)
+    for ax, name in zip(axes[0], metrics, strict=True):
+        ax.set_title(name)
+        ax.set_xlabel("env steps")
+        if name.endswith("loss"):
+            ax.set_yscale("log")
+    axes[0][0].legend(fontsize=8)
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return out
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
