@@ -1,6 +1,8 @@
 """PPO training throughput on the real environment: collection + update, env-steps/s, for pixels and state.
 
     python -m benchmarks.train_step --device cuda --num-envs 4096 --modes pixels state --networks paper fast
+    python -m benchmarks.train_step --device cuda --num-envs 4096 --modes pixels --networks fast \
+        --mini-epochs 5 2 --critics copy asymmetric     # what makes the pixel update cheaper
 
 Each configuration runs ``--warmup`` untimed iterations, then ``--iterations`` timed ones (one iteration =
 ``horizon`` env steps of all envs + the PPO update); the figure is env steps over wall time, median per iteration.
@@ -21,11 +23,17 @@ from monopick.rl.ppo import PPO
 from monopick.rl.runner import Runner
 
 
-def measure(mode: str, network: str, args: argparse.Namespace) -> dict:
+def measure(mode: str, network: str, mini_epochs: int, critic: str, args: argparse.Namespace) -> dict:
     env = PickPlaceEnv(
         EnvConfig(num_envs=args.num_envs, device=args.device, image_size=args.image_size, validate_actions=False)
     )
-    cfg = PPOConfig(obs_mode=mode, network=network, horizon=args.horizon)
+    cfg = PPOConfig(
+        obs_mode=mode,
+        network=network,
+        horizon=args.horizon,
+        mini_epochs=mini_epochs,
+        asymmetric_critic=critic == "asymmetric",
+    )
     runner = Runner(env, PPO.from_env(cfg, env))
     for _ in range(args.warmup):
         runner.train_iteration()
@@ -42,6 +50,7 @@ def measure(mode: str, network: str, args: argparse.Namespace) -> dict:
         "card": env.wp_device.name,
         "mode": mode,
         "network": network if mode == "pixels" else "mlp",
+        "critic": critic if mode == "pixels" else "mlp",
         "num_envs": args.num_envs,
         "image_size": args.image_size,
         "horizon": cfg.horizon,
@@ -61,12 +70,27 @@ def main() -> None:
     parser.add_argument("--horizon", type=int, default=32)
     parser.add_argument("--modes", nargs="+", default=["pixels", "state"], choices=("pixels", "state"))
     parser.add_argument("--networks", nargs="+", default=["paper"], choices=("paper", "fast"))
+    parser.add_argument("--mini-epochs", nargs="+", type=int, default=[5], help="PPO passes over each rollout")
+    parser.add_argument(
+        "--critics",
+        nargs="+",
+        default=["copy"],
+        choices=("copy", "asymmetric"),
+        help="pixels: the critic is a copy of the actor's network, or an MLP on the privileged state",
+    )
     parser.add_argument("--warmup", type=int, default=1)
     parser.add_argument("--iterations", type=int, default=3)
     args = parser.parse_args()
-    configs = [(m, n) for m in args.modes for n in (args.networks if m == "pixels" else ["paper"])]
-    rows = [measure(m, n, args) for m, n in configs]
-    report(rows, ("card", "mode", "network", "num_envs", "collect_s", "update_s", "env_steps_per_s"))
+    configs = [
+        (m, n, e, c)
+        for m in args.modes
+        for n in (args.networks if m == "pixels" else ["paper"])
+        for e in args.mini_epochs
+        for c in (args.critics if m == "pixels" else ["copy"])
+    ]
+    rows = [measure(*config, args) for config in configs]
+    columns = ("card", "mode", "network", "critic", "mini_epochs", "num_envs", "collect_s", "update_s")
+    report(rows, (*columns, "env_steps_per_s"))
 
 
 if __name__ == "__main__":
