@@ -81,7 +81,7 @@ PRESETS: dict[str, dict[str, Any]] = {
     },
     "paper-pixels": {
         "doc": "the paper's eye-in-hand policy (RGB + CPE), distilled from the scripted expert by DAgger on 2048 GPU "
-        "envs, 64x64, 2 stacked frames, fast network",
+        "envs, 64x64, 2 stacked frames, fast network; a quarter of the envs stays with the expert",
         "env": {"num_envs": 2048, "image_size": 64, "validate_actions": False},
         "ppo": {
             "obs_mode": "pixels",
@@ -91,6 +91,7 @@ PRESETS: dict[str, dict[str, Any]] = {
             "teacher": "expert",
             "teacher_iterations": 10,
             "teacher_buffer": 131072,
+            "teacher_floor": 0.25,
             "horizon": 16,
             "num_minibatches": 8,
             "mini_epochs": 2,

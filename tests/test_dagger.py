@@ -90,6 +90,24 @@ def test_control_passes_from_teacher_to_student_on_schedule(rng):
         assert not torch.allclose(own, torch.tanh(observed[3, t] @ weights), atol=1e-3)
 
 
+def test_the_teacher_floor_keeps_its_envs_with_the_teacher_after_the_handover(rng):
+    runner, env, weights = make_runner(rng, num_envs=4, teacher_iterations=1, buffer=48, teacher_floor=0.5)
+    for _ in range(3):
+        runner.train_iteration()
+    observed = runner.buffer["state"].view(4, 3, 4, STATE_DIM)[:3]  # iteration, step, env (slot 3 unwritten)
+    for iteration in (1, 2):  # share 0: envs 0 and 1 still get the teacher's action, envs 2 and 3 the student's
+        for t in range(3):
+            executed = env.received[3 * iteration + t]
+            teacher = torch.tanh(observed[iteration, t] @ weights)
+            torch.testing.assert_close(executed[:2], teacher[:2])
+            assert not torch.allclose(executed[2:], teacher[2:], atol=1e-3)
+    assert runner.stats.episode_length.shape == (2,)  # success rates count the student's episodes alone
+    with pytest.raises(ConfigError, match="teacher_floor"):
+        PPOConfig(teacher_floor=1.0)
+    with pytest.raises(ConfigError, match="leaves none"):
+        make_runner(rng, num_envs=4, teacher_floor=0.9)
+
+
 def test_the_student_fits_a_teacher_it_can_represent(rng):
     runner, env, weights = make_runner(rng, num_envs=32, horizon=8, buffer=2048, mini_epochs=20, lr=3e-3)
     losses = [runner.train_iteration()["actor_loss"] for _ in range(15)]

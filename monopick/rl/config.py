@@ -126,6 +126,9 @@ class PPOConfig:
     """DAgger: the share of steps the expert drives falls linearly from 1 to 0 over this many iterations"""
     teacher_buffer: int = 262144
     """DAgger: the aggregated dataset keeps the latest this many (observation, expert action) pairs"""
+    teacher_floor: float = 0.0
+    """DAgger: this share of the envs (the first ones) stays driven by the teacher for good, so the dataset keeps
+    whole expert episodes (grasp, carry, place) after the student takes over and stops reaching them"""
 
     def __post_init__(self) -> None:
         hints = _type_hints()
@@ -136,6 +139,8 @@ class PPOConfig:
                 raise ConfigError(f"{f.name}={value!r} is not one of {list(choices)}")
         positive_ints = ("horizon", "mini_epochs", "num_minibatches", "frame_stack", "frame_stride")
         positive_ints += ("teacher_iterations",)
+        if not 0.0 <= self.teacher_floor < 1.0:
+            raise ConfigError(f"teacher_floor must be in [0, 1), got {self.teacher_floor}")
         if self.augment_shift < 0:
             raise ConfigError(f"augment_shift must be >= 0, got {self.augment_shift}")
         for name in positive_ints:

@@ -7,7 +7,9 @@ what the paper allows (RGB + CPE; the teacher is not deployed, like an asymmetri
 1. roll the envs for ``horizon`` steps; in each step every env is driven by the teacher with probability ``beta``
    and by the actor's mean action otherwise, and the pair (actor's observation, teacher's action) is stored;
 2. ``beta`` falls linearly from 1 to 0 over ``teacher_iterations`` iterations, so the dataset soon holds the
-   states the actor itself visits, labelled with what the teacher would do there (recoveries included);
+   states the actor itself visits, labelled with what the teacher would do there (recoveries included). The first
+   ``teacher_floor`` share of the envs stays with the teacher: a student that stops grasping would otherwise stop
+   bringing carry and place states into the dataset, and forget them (measured: ``benchmarks/imitation_error.py``);
 3. the actor regresses the teacher's action with ``mini_epochs * num_minibatches`` Adam steps on minibatches drawn
    uniformly from the latest ``teacher_buffer`` pairs. The squared error of each action number is divided by that
    number's variance over the dataset: the gripper command (+-1) would otherwise drown the small pose deltas that
@@ -61,7 +63,11 @@ class DaggerRunner:
         self.labels = torch.zeros(capacity, ppo.action_dim, device=device)
         self.stored = 0  # pairs written so far; slot of pair i is i % capacity
         self.control_generator = torch.Generator(device=device).manual_seed(cfg.seed * 2 + 3)
-        self.stats = EpisodeStats(env.num_envs, device)
+        self.kept = round(cfg.teacher_floor * env.num_envs)  # envs 0 .. kept-1 stay with the teacher
+        if self.kept >= env.num_envs:
+            raise ConfigError(f"teacher_floor={cfg.teacher_floor} leaves none of the {env.num_envs} envs to the actor")
+        self.always_teacher = (torch.arange(env.num_envs, device=device) < self.kept).unsqueeze(1)  # (N, 1) bool
+        self.stats = EpisodeStats(env.num_envs - self.kept, device)  # the student's episodes only
         self.obs: Obs | None = None
         self.env_steps = 0
         self._params = list(ppo.model.actor_parameters())
@@ -90,9 +96,12 @@ class DaggerRunner:
             target = self.teacher(dict(obs)).clamp(-1.0, 1.0)
             own = ppo.act_deterministic(obs)
             by_teacher = torch.rand(target.shape[0], 1, generator=self.control_generator, device=target.device) < beta
+            by_teacher |= self.always_teacher
             self._store(obs, target)  # before the step: a GPU env overwrites its observation buffers in place
             obs, reward, terminated, truncated, info = self.env.step(torch.where(by_teacher, target, own))
-            self.stats.update(reward, terminated.bool(), truncated.bool(), info)
+            n, k = reward.shape[0], self.kept
+            student_info = {name: v[k:] for name, v in info.items() if torch.is_tensor(v) and v.shape[:1] == (n,)}
+            self.stats.update(reward[k:], terminated[k:].bool(), truncated[k:].bool(), student_info)
         self.obs = obs
 
     def _update(self) -> torch.Tensor:

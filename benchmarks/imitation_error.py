@@ -1,0 +1,96 @@
+"""Where a trained student's actions leave the expert's: imitation error per action group and per phase.
+
+The expert drives every env, so each policy is scored on the same states; at each step the student's deterministic
+action (with its own frame history) is compared with the expert's. The phase of a step comes from the state and the
+episode's flags so far: ``far`` (grip site over 5 cm from the white cube in xy, not yet grasped), ``near`` (within
+5 cm, not grasped), ``carry`` (grasped, not yet lifted & aligned), ``place`` (lifted & aligned).
+
+    python -m benchmarks.imitation_error --policy monopick/pretrained/paper-pixels.pt --device cpu
+
+Prints one JSON line per (policy, phase) and a markdown table: RMS error of the position part (3 numbers) and the
+rotation part (3), the gripper sign's agreement, and the share of steps in that phase.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import torch
+
+from benchmarks.common import report
+from monopick import EnvConfig, PickPlaceEnv
+from monopick.expert import ScriptedExpert
+from monopick.kernels.observe import STATE_SLICES
+from monopick.policy import make_policy, trained_image_size
+
+PHASES = ("far", "near", "carry", "place")
+
+
+def phase_of(state: torch.Tensor, grasped: torch.Tensor, aligned: torch.Tensor) -> torch.Tensor:
+    """Index into :data:`PHASES` per env, int64 (N,), from the state (N, 23) and the episode flags (N,) bool."""
+    s = STATE_SLICES
+    xy_distance = (state[:, s["white_pos"]][:, :2] - state[:, s["grip_pos"]][:, :2]).norm(dim=1)
+    phase = torch.where(xy_distance > 0.05, 0, 1)
+    phase = torch.where(grasped, 2, phase)
+    return torch.where(aligned, 3, phase)
+
+
+def measure(policy: str, args: argparse.Namespace) -> list[dict]:
+    size = args.image_size or trained_image_size(policy) or 64
+    env = PickPlaceEnv(EnvConfig(num_envs=args.num_envs, device=args.device, seed=args.seed, image_size=size))
+    expert, student = ScriptedExpert(env), make_policy(policy, env)
+    sums = torch.zeros(len(PHASES), 4, dtype=torch.float64, device=env.device)  # pos sq, rot sq, grip agree, count
+    grasped = torch.zeros(env.num_envs, dtype=torch.bool, device=env.device)
+    aligned = torch.zeros_like(grasped)
+    obs = env.reset()
+    for _ in range(args.steps):
+        target, own = expert(obs), student(obs)
+        phase = phase_of(obs["state"], grasped, aligned)
+        error = (own - target).double()
+        row = torch.stack(
+            (
+                error[:, :3].square().sum(1),
+                error[:, 3:6].square().sum(1),
+                ((own[:, 6] >= 0) == (target[:, 6] >= 0)).double(),
+                torch.ones_like(error[:, 0]),
+            ),
+            1,
+        )
+        sums.index_add_(0, phase, row)
+        obs, _, terminated, truncated, info = env.step(target)
+        done = (terminated | truncated).bool()
+        grasped = info["grasped"].bool() & ~done
+        aligned = info["lifted_aligned"].bool() & ~done
+    total = float(sums[:, 3].sum())
+    rows = []
+    for i, name in enumerate(PHASES):
+        n = float(sums[i, 3])
+        rows.append(
+            {
+                "benchmark": "imitation_error",
+                "policy": policy,
+                "phase": name,
+                "share": round(n / total, 3),
+                "pos_rms": round(float((sums[i, 0] / max(n, 1) / 3) ** 0.5), 4),
+                "rot_rms": round(float((sums[i, 1] / max(n, 1) / 3) ** 0.5), 4),
+                "gripper_agree": round(float(sums[i, 2] / max(n, 1)), 3),
+            }
+        )
+    return rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--policy", nargs="+", required=True, help="policy.pt files (or expert / zero)")
+    parser.add_argument("--device", default=None)
+    parser.add_argument("--num-envs", type=int, default=32)
+    parser.add_argument("--steps", type=int, default=150, help="env steps (the expert stacks in about 80)")
+    parser.add_argument("--image-size", type=int, default=None, help="default: the size the policy was trained on")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    rows = [row for policy in args.policy for row in measure(policy, args)]
+    report(rows, ("policy", "phase", "share", "pos_rms", "rot_rms", "gripper_agree"))
+
+
+if __name__ == "__main__":
+    main()
