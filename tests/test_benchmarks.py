@@ -17,3 +17,20 @@ def test_whole_suite_at_small_sizes(tmp_path):
         assert row["command"].startswith("python ")
     assert "## env_step" in (tmp_path / "results.md").read_text()
     assert (tmp_path / "throughput.png").stat().st_size > 10_000
+
+
+def test_imitation_error_is_zero_for_the_expert_itself_and_not_for_a_zero_policy():
+    import argparse
+
+    from benchmarks.imitation_error import PHASES, measure
+
+    args = argparse.Namespace(num_envs=2, device="cpu", seed=3, steps=40, image_size=8)
+    expert = {row["phase"]: row for row in measure("expert", args)}
+    zero = {row["phase"]: row for row in measure("zero", args)}
+    assert set(expert) == set(PHASES) and abs(sum(row["share"] for row in expert.values()) - 1.0) < 1e-2
+    reached = [p for p in PHASES if expert[p]["share"] > 0]
+    assert "far" in reached and "near" in reached  # 40 expert steps reach the cube
+    for phase in reached:
+        assert expert[phase]["pos_rms"] == 0.0 and expert[phase]["rot_rms"] == 0.0
+        assert expert[phase]["gripper_agree"] == 1.0
+    assert zero["far"]["pos_rms"] > 0.05  # the expert moves at speed while far from the cube
