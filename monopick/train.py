@@ -101,13 +101,15 @@ PRESETS: dict[str, dict[str, Any]] = {
         "iterations": 2000,
     },
     "paper-state": {
-        "doc": "the privileged MLP baseline (cube centres), distilled from the scripted expert by DAgger on 1024 envs",
+        "doc": "the privileged MLP baseline (cube centres), distilled from the scripted expert by DAgger on 1024 "
+        "envs; a quarter of them stays with the expert",
         "env": {"num_envs": 1024, "image_size": 8, "validate_actions": False},
         "ppo": {
             "obs_mode": "state",
             "teacher": "expert",
             "teacher_iterations": 10,
             "teacher_buffer": 131072,
+            "teacher_floor": 0.25,
             "horizon": 16,
             "num_minibatches": 4,
             "mini_epochs": 4,
