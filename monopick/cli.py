@@ -226,9 +226,6 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "compare":
             from .plots import compare_runs
 
-            for run in args.runs:
-                if not (Path(run) / "metrics.csv").is_file():
-                    raise FileNotFoundError(f"{run} holds no metrics.csv (not a monopick train run folder)")
             print(compare_runs([Path(r) for r in args.runs], Path(args.out), tuple(args.metrics)))
             return 0
         summary = run_demo(args)

@@ -25,7 +25,7 @@ class FrameHistory:
         for name, value in (("frame stack", k), ("frame stride", stride)):
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
-        self.k, self.stride = k, stride
+        self.stride = stride
         n, c, h, w = like.shape
         span = (k - 1) * stride + 1
         self.recent = torch.zeros(n, c * span, h, w, dtype=like.dtype, device=like.device)

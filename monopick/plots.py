@@ -13,7 +13,10 @@ from pathlib import Path
 
 def read_metrics(folder: Path) -> tuple[list[float], dict[str, list[float]]]:
     """``(env_steps, {column: values})`` of ``folder / "metrics.csv"``; missing or empty cells are NaN."""
-    with (Path(folder) / "metrics.csv").open() as f:
+    path = Path(folder) / "metrics.csv"
+    if not path.is_file():
+        raise FileNotFoundError(f"{folder} holds no metrics.csv (not a monopick train run folder)")
+    with path.open() as f:
         rows = list(csv.DictReader(f))
     names = rows[0].keys() if rows else ()
     columns = {

@@ -137,8 +137,14 @@ class PPOConfig:
             choices = _literal_choices(hints[f.name])
             if choices is not None and value not in choices:
                 raise ConfigError(f"{f.name}={value!r} is not one of {list(choices)}")
-        positive_ints = ("horizon", "mini_epochs", "num_minibatches", "frame_stack", "frame_stride")
-        positive_ints += ("teacher_iterations",)
+        positive_ints = (
+            "horizon",
+            "mini_epochs",
+            "num_minibatches",
+            "frame_stack",
+            "frame_stride",
+            "teacher_iterations",
+        )
         if not 0.0 <= self.teacher_floor < 1.0:
             raise ConfigError(f"teacher_floor must be in [0, 1), got {self.teacher_floor}")
         if self.augment_shift < 0:
