@@ -70,9 +70,14 @@ def plot_run(folder: Path) -> list[Path]:
     fig, axes = plt.subplots(1, 2, figsize=(8, 3.2))
     for ax, (name, title) in zip(axes, panels, strict=True):
         xs, ys = _smoothed(steps, column(name), window)
-        ax.plot(xs, ys)
-        if name == "actor_loss" and dagger and ys and min(ys) > 0:
-            ax.set_yscale("log")
+        ax.plot(xs, ys, label="dataset")
+        if name == "actor_loss" and dagger:
+            held_xs, held_ys = _smoothed(steps, column("val_loss"), window)
+            if held_ys:
+                ax.plot(held_xs, held_ys, label="held-out envs")
+                ax.legend(fontsize=8)
+            if min(ys + held_ys, default=0.0) > 0:
+                ax.set_yscale("log")
         ax.set_title(title)
         ax.set_xlabel("env steps")
     fig.tight_layout()

@@ -39,7 +39,7 @@ POLICY_FORMAT = "monopick-policy-1"
 CSV_COLUMNS = (
     "iteration", "env_steps", "wall_s", "steps_per_s", "episode_reward", "episode_length",
     "grasp_rate", "lift_align_rate", "stack_rate", "r_dis", "r_lif", "r_ali", "r_sta",
-    "actor_loss", "critic_loss", "kl", "clip_fraction", "entropy", "lr", "teacher_share",
+    "actor_loss", "critic_loss", "kl", "clip_fraction", "entropy", "lr", "teacher_share", "val_loss",
 )  # fmt: skip
 _FROM_RUNNER = {
     "episode_reward": "episode/episode_return",
@@ -81,7 +81,7 @@ PRESETS: dict[str, dict[str, Any]] = {
     },
     "paper-pixels": {
         "doc": "the paper's eye-in-hand policy (RGB + CPE), distilled from the scripted expert by DAgger on 2048 GPU "
-        "envs, 64x64, 2 stacked frames, fast network; a quarter of the envs stays with the expert",
+        "envs, 64x64, 2 stacked frames, fast network; a quarter of the envs stays with the expert, an eighth is held out",
         "env": {"num_envs": 2048, "image_size": 64, "validate_actions": False},
         "ppo": {
             "obs_mode": "pixels",
@@ -92,6 +92,7 @@ PRESETS: dict[str, dict[str, Any]] = {
             "teacher_iterations": 10,
             "teacher_buffer": 131072,
             "teacher_floor": 0.25,
+            "teacher_holdout": 0.125,
             "horizon": 16,
             "num_minibatches": 8,
             "mini_epochs": 2,
@@ -146,12 +147,31 @@ def load_checkpoint(path: str | Path, kind: str = CHECKPOINT_FORMAT) -> dict:
     return data
 
 
+def _upgrade_columns(path: Path) -> None:
+    """Rewrite a ``metrics.csv`` of an older version under today's :data:`CSV_COLUMNS` (new columns empty), so
+    that a resumed run appends rows that match its header."""
+    with path.open(newline="") as f:
+        rows = list(csv.DictReader(f))
+        f.seek(0)
+        header = next(csv.reader(f), [])
+    if tuple(header) == CSV_COLUMNS:
+        return
+    tmp = path.with_name(path.name + ".tmp")
+    with tmp.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=CSV_COLUMNS, extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(rows)
+    os.replace(tmp, path)
+
+
 class MetricLog:
     """CSV (fixed columns) and, when tensorboard is installed, TensorBoard scalars."""
 
     def __init__(self, folder: Path, resume: bool) -> None:
         self.path = folder / "metrics.csv"
         keep = resume and self.path.is_file()
+        if keep:
+            _upgrade_columns(self.path)
         self.file = self.path.open("a" if keep else "w", newline="")
         self.writer = csv.DictWriter(self.file, fieldnames=CSV_COLUMNS)
         if not keep:

@@ -22,12 +22,13 @@ class CountingEnv:
     def __init__(self, num_envs: int, seed: int) -> None:
         self.num_envs, self.device, self.state_dim, self.action_dim = num_envs, torch.device("cpu"), STATE_DIM, ACTIONS
         self.generator = torch.Generator().manual_seed(seed)
-        self.steps, self.received = 0, []
+        self.steps, self.received, self.emitted = 0, [], []
 
     def _obs(self) -> dict[str, torch.Tensor]:
         state = torch.randn(self.num_envs, STATE_DIM, generator=self.generator)
         state[:, 0] = self.steps
         state[:, 1] = torch.arange(self.num_envs)
+        self.emitted.append(state.clone())
         return {"state": state}
 
     def reset(self) -> dict[str, torch.Tensor]:
@@ -104,8 +105,26 @@ def test_the_teacher_floor_keeps_its_envs_with_the_teacher_after_the_handover(rn
     assert runner.stats.episode_length.shape == (2,)  # success rates count the student's episodes alone
     with pytest.raises(ConfigError, match="teacher_floor"):
         PPOConfig(teacher_floor=1.0)
-    with pytest.raises(ConfigError, match="leaves none"):
+    with pytest.raises(ConfigError, match="leave none"):
         make_runner(rng, num_envs=4, teacher_floor=0.9)
+
+
+def test_held_out_envs_never_enter_the_dataset_and_score_the_student(rng):
+    runner, env, weights = make_runner(rng, num_envs=8, teacher_iterations=1, buffer=72, teacher_holdout=0.25)
+    metrics = [runner.train_iteration() for _ in range(3)]
+    assert runner.stored == 3 * 3 * 6
+    assert set(runner.buffer["state"][:, 1].long().tolist()) == set(range(6))  # envs 6 and 7 are held out
+    assert runner.stats.episode_length.shape == (2,)  # success rates count the held-out envs alone
+    label_variance = runner.labels[: runner.stored].double().var(0)  # the dataset the last update weighted its errors by
+    executed = torch.stack(env.received[6:9]).double()[:, 6:]  # last iteration, share 0: the student drives
+    answers = torch.tanh(torch.stack(env.emitted[6:9])[:, 6:] @ weights).double()
+    expected = ((executed - answers).square() / (label_variance + 1e-4)).mean()
+    assert metrics[-1]["val_loss"] == pytest.approx(float(expected), rel=1e-5)
+    assert metrics[-1]["val_loss"] > 0
+    without = make_runner(rng, num_envs=8, teacher_iterations=1, buffer=72)[0].train_iteration()
+    assert without["val_loss"] != without["val_loss"]  # NaN without a holdout
+    with pytest.raises(ConfigError, match="leave none"):
+        make_runner(rng, num_envs=4, teacher_floor=0.5, teacher_holdout=0.5)
 
 
 def test_the_student_fits_a_teacher_it_can_represent(rng):

@@ -55,8 +55,9 @@ class PPOConfig:
     """seed of the network initialisation, action sampling and minibatch permutations"""
     obs_mode: Literal["pixels", "state"] = "pixels"
     """'pixels': CNN on obs['rgb'] + FC on obs['cpe'] (the paper); 'state': MLP on obs['state']"""
-    network: Literal["paper", "fast"] = "paper"
-    """CNN preset for pixels mode: 'paper' (4 conv3x3 + max-pool, FC 768) or 'fast' (strided convs, shared encoder)"""
+    network: Literal["paper", "fast", "keypoints"] = "paper"
+    """CNN preset for pixels mode: 'paper' (4 conv3x3 + max-pool, FC 768), 'fast' (strided convs, shared encoder) or
+    'keypoints' (3 convs read by a spatial softmax, shared encoder)"""
     asymmetric_critic: bool = False
     """pixels mode only: the critic is an MLP on the privileged obs['state'] instead of a copy of the actor's network"""
     channels_last: bool = False
@@ -129,6 +130,9 @@ class PPOConfig:
     teacher_floor: float = 0.0
     """DAgger: this share of the envs (the first ones) stays driven by the teacher for good, so the dataset keeps
     whole expert episodes (grasp, carry, place) after the student takes over and stops reaching them"""
+    teacher_holdout: float = 0.0
+    """DAgger: this share of the envs (the last ones) never enters the dataset; they log ``val_loss`` (the imitation
+    loss on scenes the actor was never trained on) and, when > 0, the success rates count only them"""
 
     def __post_init__(self) -> None:
         hints = _type_hints()
@@ -145,8 +149,9 @@ class PPOConfig:
             "frame_stride",
             "teacher_iterations",
         )
-        if not 0.0 <= self.teacher_floor < 1.0:
-            raise ConfigError(f"teacher_floor must be in [0, 1), got {self.teacher_floor}")
+        for name in ("teacher_floor", "teacher_holdout"):
+            if not 0.0 <= getattr(self, name) < 1.0:
+                raise ConfigError(f"{name} must be in [0, 1), got {getattr(self, name)}")
         if self.augment_shift < 0:
             raise ConfigError(f"augment_shift must be >= 0, got {self.augment_shift}")
         for name in positive_ints:

@@ -15,6 +15,11 @@ what the paper allows (RGB + CPE; the teacher is not deployed, like an asymmetri
    number's variance over the dataset: the gripper command (+-1) would otherwise drown the small pose deltas that
    decide whether the fingers end up around the cube.
 
+The last ``teacher_holdout`` share of the envs is a validation set: driven like the other student envs, never
+stored. The actor meets the same scenes again and again in its dataset, and on them it grasps far more often than
+on fresh ones (measured: 0.3 in training against 0.14 in evaluation, without a holdout), so only held-out envs
+give honest success rates and loss during training.
+
 Buffer shapes (C = ``teacher_buffer``): one tensor (C, *shape) per obs entry the actor reads (rgb uint8
 (C, 3k, H, W), cpe or state float32), labels float32 (C, A). Everything stays on the env's device; the only host
 sync is the metrics read-back at the end of an iteration.
@@ -51,11 +56,20 @@ class DaggerRunner:
     def __init__(self, env: Any, ppo: PPO, teacher: Teacher) -> None:
         cfg = ppo.cfg
         self.env, self.ppo, self.teacher = env, ppo, teacher
-        self.batch_size = cfg.batch_size(env.num_envs)
+        n = env.num_envs
+        self.kept = round(cfg.teacher_floor * n)  # envs 0 .. kept-1 stay with the teacher
+        self.held = round(cfg.teacher_holdout * n)  # envs n-held .. n-1 never enter the dataset
+        if self.kept + self.held >= n:
+            raise ConfigError(
+                f"teacher_floor={cfg.teacher_floor} and teacher_holdout={cfg.teacher_holdout} leave none of the "
+                f"{n} envs to train the actor on its own states"
+            )
+        self.trained = n - self.held  # envs 0 .. trained-1 feed the dataset
+        self.batch_size = cfg.horizon * self.trained  # pairs stored per iteration
         if cfg.teacher_buffer < self.batch_size:
             raise ConfigError(
                 f"teacher_buffer={cfg.teacher_buffer} must hold at least one iteration's "
-                f"horizon*num_envs = {self.batch_size} pairs"
+                f"horizon * stored envs = {self.batch_size} pairs"
             )
         spec = {k: v for k, v in ppo.obs_spec().items() if k in ppo.model.actor_keys}
         capacity, device = cfg.teacher_buffer, ppo.device
@@ -63,11 +77,12 @@ class DaggerRunner:
         self.labels = torch.zeros(capacity, ppo.action_dim, device=device)
         self.stored = 0  # pairs written so far; slot of pair i is i % capacity
         self.control_generator = torch.Generator(device=device).manual_seed(cfg.seed * 2 + 3)
-        self.kept = round(cfg.teacher_floor * env.num_envs)  # envs 0 .. kept-1 stay with the teacher
-        if self.kept >= env.num_envs:
-            raise ConfigError(f"teacher_floor={cfg.teacher_floor} leaves none of the {env.num_envs} envs to the actor")
-        self.always_teacher = (torch.arange(env.num_envs, device=device) < self.kept).unsqueeze(1)  # (N, 1) bool
-        self.stats = EpisodeStats(env.num_envs - self.kept, device)  # the student's episodes only
+        self.always_teacher = (torch.arange(n, device=device) < self.kept).unsqueeze(1)  # (N, 1) bool
+        # Success rates count the student's episodes only; with a holdout, only those on never-trained scenes.
+        self.counted = slice(self.trained, n) if self.held else slice(self.kept, n)
+        self.stats = EpisodeStats(n - self.counted.start, device)
+        self.holdout_square_error = torch.zeros(ppo.action_dim, device=device)  # summed over this iteration
+        self.loss_weights = torch.ones(ppo.action_dim, device=device)
         self.obs: Obs | None = None
         self.env_steps = 0
         self._params = list(ppo.model.actor_parameters())
@@ -97,11 +112,14 @@ class DaggerRunner:
             own = ppo.act_deterministic(obs)
             by_teacher = torch.rand(target.shape[0], 1, generator=self.control_generator, device=target.device) < beta
             by_teacher |= self.always_teacher
-            self._store(obs, target)  # before the step: a GPU env overwrites its observation buffers in place
+            # Store before the step: a GPU env overwrites its observation buffers in place.
+            self._store({k: v[: self.trained] for k, v in obs.items()}, target[: self.trained])
+            if self.held:
+                self.holdout_square_error += (own[self.trained :] - target[self.trained :]).square().sum(0)
             obs, reward, terminated, truncated, info = self.env.step(torch.where(by_teacher, target, own))
-            n, k = reward.shape[0], self.kept
-            student_info = {name: v[k:] for name, v in info.items() if torch.is_tensor(v) and v.shape[:1] == (n,)}
-            self.stats.update(reward[k:], terminated[k:].bool(), truncated[k:].bool(), student_info)
+            n, c = reward.shape[0], self.counted
+            counted_info = {name: v[c] for name, v in info.items() if torch.is_tensor(v) and v.shape[:1] == (n,)}
+            self.stats.update(reward[c], terminated[c].bool(), truncated[c].bool(), counted_info)
         self.obs = obs
 
     def _update(self) -> torch.Tensor:
@@ -110,7 +128,7 @@ class DaggerRunner:
         newest = torch.arange(self.stored - self.batch_size, self.stored, device=ppo.device) % self.labels.shape[0]
         model.update_normalizers({k: buf[newest] for k, buf in self.buffer.items() if k != "rgb"})
         minibatch = self.batch_size // cfg.num_minibatches
-        weights = 1.0 / (self.labels[:filled].var(0) + 1e-4)
+        weights = self.loss_weights = 1.0 / (self.labels[:filled].var(0) + 1e-4)
         losses = []
         for _ in range(cfg.mini_epochs * cfg.num_minibatches):
             index = torch.randint(filled, (minibatch,), generator=ppo.minibatch_generator, device=ppo.device)
@@ -130,7 +148,9 @@ class DaggerRunner:
         return torch.stack(losses).mean()
 
     def train_iteration(self) -> dict[str, float]:
-        """One collection + one regression; metrics as floats (``actor_loss``: the variance-weighted imitation MSE)."""
+        """One collection + one regression; metrics as floats (``actor_loss``: the variance-weighted imitation MSE on
+        the dataset; ``val_loss``: the same on this iteration's held-out envs, with the dataset's weights, NaN
+        without a holdout)."""
         if self.obs is None:
             self.reset()
         share = self.teacher_share
@@ -139,14 +159,19 @@ class DaggerRunner:
         if self.ppo.device.type == "cuda":
             torch.cuda.synchronize(self.ppo.device)
         t1 = time.perf_counter()
-        loss = float(self._update())  # the host sync
+        loss = self._update()
+        holdout_steps = self.ppo.cfg.horizon * self.held
+        val_loss = (self.holdout_square_error * self.loss_weights).sum() / max(holdout_steps * self.ppo.action_dim, 1)
+        self.holdout_square_error.zero_()
+        loss, val_loss = torch.stack([loss, val_loss]).tolist()  # the host sync
         t2 = time.perf_counter()
-        self.env_steps += self.batch_size
+        self.env_steps += self.ppo.cfg.horizon * self.env.num_envs
         out = {"actor_loss": loss, "lr": self.ppo.cfg.lr, "teacher_share": share, "env_steps": float(self.env_steps)}
+        out["val_loss"] = val_loss if self.held else float("nan")
         out.update({f"episode/{k}": v for k, v in self.stats.pop().items()})
         out["time/collect_s"] = t1 - t0
         out["time/update_s"] = t2 - t1
-        out["time/steps_per_s"] = self.batch_size / max(t2 - t0, 1e-9)
+        out["time/steps_per_s"] = self.ppo.cfg.horizon * self.env.num_envs / max(t2 - t0, 1e-9)
         return out
 
     def state_dict(self) -> dict[str, Any]:

@@ -67,6 +67,9 @@ class CnnPreset:
     lowdim_fc: int
     head: tuple[int, ...]
     share_encoder: bool
+    keypoints: bool = False
+    """Read the last conv map by a spatial softmax (each channel's expected image position and mean activation)
+    instead of flattening it: sub-cell positions from a coarse map, for the last centimetres of a grasp."""
 
 
 PRESETS: dict[str, CnnPreset] = {
@@ -86,6 +89,15 @@ PRESETS: dict[str, CnnPreset] = {
         head=(256, 128, 64),
         share_encoder=True,
     ),
+    "keypoints": CnnPreset(
+        convs=((16, 3, 2, 1), (32, 3, 2, 1), (32, 3, 1, 1)),
+        max_pool=False,
+        image_fc=256,
+        lowdim_fc=128,
+        head=(256, 128, 64),
+        share_encoder=True,
+        keypoints=True,
+    ),
 }
 
 STATE_HIDDEN: tuple[int, ...] = (256, 128, 64)
@@ -100,6 +112,20 @@ def _mlp(in_dim: int, hidden: Sequence[int]) -> nn.Sequential:
         layers += [nn.Linear(in_dim, h), nn.ELU()]
         in_dim = h
     return nn.Sequential(*layers)
+
+
+class SpatialSoftmax(nn.Module):
+    """Feature map (B, C, h, w) -> (B, 3C): per channel the softmax-weighted mean x and y in [-1, 1] (image left /
+    top is -1) and the channel's mean activation (whether the feature is there at all)."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        b, c, h, w = x.shape
+        weights = torch.softmax(x.reshape(b, c, h * w).float(), dim=-1).view(b, c, h, w)
+        xs = torch.linspace(-1.0, 1.0, w, device=x.device)
+        ys = torch.linspace(-1.0, 1.0, h, device=x.device)
+        mean_x = (weights.sum(2) * xs).sum(-1)
+        mean_y = (weights.sum(3) * ys).sum(-1)
+        return torch.cat([mean_x, mean_y, x.mean((2, 3))], dim=1)
 
 
 class ConvEncoder(nn.Module):
@@ -117,7 +143,7 @@ class ConvEncoder(nn.Module):
                 layers.append(nn.MaxPool2d(2))
             layers.append(nn.ELU())
             in_ch = out_ch
-        layers.append(nn.Flatten())
+        layers.append(SpatialSoftmax() if preset.keypoints else nn.Flatten())
         self.convs = nn.Sequential(*layers)
         with torch.no_grad():
             flat = self.convs(torch.zeros(1, channels, image_size, image_size)).shape[1]
@@ -391,7 +417,7 @@ def _main() -> None:
     parser.add_argument("--steps", type=int, default=10)
     parser.add_argument("--channels-last", action="store_true", help="also time channels_last")
     args = parser.parse_args()
-    rows = [("paper", False), ("fast", False)]
+    rows = [("paper", False), ("fast", False), ("keypoints", False)]
     if args.channels_last:
         rows += [("paper", True), ("fast", True)]
     print(f"device={args.device} image={args.image_size} batch={args.batch_size} threads={torch.get_num_threads()}")
