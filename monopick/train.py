@@ -81,7 +81,8 @@ PRESETS: dict[str, dict[str, Any]] = {
     },
     "paper-pixels": {
         "doc": "the paper's eye-in-hand policy (RGB + CPE), distilled from the scripted expert by DAgger on 2048 GPU "
-        "envs, 64x64, 2 stacked frames, fast network; a quarter of the envs stays with the expert, an eighth is held out",
+        "envs, 64x64, 2 stacked frames, fast network; a quarter of the envs stays with the expert, an eighth is held "
+        "out",
         "env": {"num_envs": 2048, "image_size": 64, "validate_actions": False},
         "ppo": {
             "obs_mode": "pixels",

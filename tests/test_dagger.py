@@ -115,7 +115,7 @@ def test_held_out_envs_never_enter_the_dataset_and_score_the_student(rng):
     assert runner.stored == 3 * 3 * 6
     assert set(runner.buffer["state"][:, 1].long().tolist()) == set(range(6))  # envs 6 and 7 are held out
     assert runner.stats.episode_length.shape == (2,)  # success rates count the held-out envs alone
-    label_variance = runner.labels[: runner.stored].double().var(0)  # the dataset the last update weighted its errors by
+    label_variance = runner.labels[: runner.stored].double().var(0)  # the last update's weights
     executed = torch.stack(env.received[6:9]).double()[:, 6:]  # last iteration, share 0: the student drives
     answers = torch.tanh(torch.stack(env.emitted[6:9])[:, 6:] @ weights).double()
     expected = ((executed - answers).square() / (label_variance + 1e-4)).mean()
