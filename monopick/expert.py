@@ -9,7 +9,7 @@ so a student that imitates it never meets two answers for one observation. Per e
 situation  test on the state                                     target of the grip site        gripper
 ========== ===================================================== ============================== ========
 stacked    white cube resting on the purple one                  stay until open, then rise     open
-in hand    cube at the grip centre, fingers closed on its width  lift, carry above, place       closed
+in hand    cube at the grip centre, fingers closed on its width  lift, carry, down a funnel       closed
 at cube    grip centre at the cube centre, fingers not shut      the white cube's centre        closed
 missed     fingers shut on nothing                               rise                           open
 approach   otherwise                                             a funnel over the white cube   open
@@ -52,7 +52,8 @@ class ExpertConfig:
     """The cube counts as in the hand while its centre is this close to the grip centre (and the fingers are shut
     on its width)."""
     align_tolerance: float = 0.006
-    """xy error of the held cube over the purple one below which it is lowered."""
+    """xy error of the held cube over the purple one below which it is lowered onto it; above, it is held
+    ``funnel_slope`` times the excess higher (at most ``carry_clearance``)."""
     stack_tolerance: tuple[float, float] = (0.01, 0.006)
     """(xy, z) error of the white cube's rest pose on the purple one that counts as placed."""
     gain: float = 0.3
@@ -143,12 +144,15 @@ class ScriptedExpert:
         # In hand: aim the held cube (not the grip site) so a cube off-centre in the hand still lands; the correction
         # is bounded so a slipping cube cannot send the arm after it.
         in_hand_offset = -to_cube * torch.clamp(cfg.max_in_hand_offset / cube_distance.clamp_min(1e-9), max=1.0)
-        place = rest_on_purple + up * cfg.place_gap + in_hand_offset
-        carry = place + up * cfg.carry_clearance
-        aligned = off_rest_xy < cfg.align_tolerance
+        # Over the purple cube the held one comes down a funnel of its xy error, as on the approach: the height asked
+        # for is continuous in the error, so a student that sees the error only roughly (the held cube hides the
+        # purple one) is not told "down" and "back up" in turn on either side of a threshold, and hovers.
+        descent = (cfg.funnel_slope * (off_rest_xy - cfg.align_tolerance)).clamp(0.0, cfg.carry_clearance)
+        place = rest_on_purple + up * (cfg.place_gap + descent.unsqueeze(1)) + in_hand_offset
+        over_purple = descent < cfg.carry_clearance
         high_enough = white[:, 2] > rest_on_purple[:, 2] + 0.5 * cfg.carry_clearance
-        lift = torch.cat((grip[:, :2], carry[:, 2:]), 1)
-        carrying = torch.where(aligned.unsqueeze(1), place, torch.where(high_enough.unsqueeze(1), carry, lift))
+        lift = torch.cat((grip[:, :2], place[:, 2:]), 1)
+        carrying = torch.where((over_purple | high_enough).unsqueeze(1), place, lift)
         target = torch.where(in_hand.unsqueeze(1), carrying, target)
         # Stacked: hold still while the fingers open, then rise; missed: rise while opening.
         rise = white + up * cfg.approach_height
@@ -159,7 +163,7 @@ class ScriptedExpert:
 
         error = target - grip
         near_cube = (to_cube[:, :2].norm(dim=1) < 2.0 * cfg.grasp_radius) & (-to_cube[:, 2] < cfg.slow_zone)
-        near_place = in_hand & aligned & (white[:, 2] < rest_on_purple[:, 2] + cfg.slow_zone)
+        near_place = in_hand & (descent < cfg.slow_zone) & (white[:, 2] < rest_on_purple[:, 2] + cfg.slow_zone)
         just_gripped = in_hand & (white[:, 2] < 0.5 * self.white_size + cfg.slow_zone)
         speed = torch.where(in_hand, cfg.carry_speed, cfg.max_speed)
         speed = torch.where((near_cube & ~in_hand) | near_place | just_gripped, cfg.slow_speed, speed).unsqueeze(1)

@@ -215,6 +215,14 @@ def build_parser(ppo_defaults: PPOConfig | None = None) -> argparse.ArgumentPars
     parser.add_argument("--out", default=None, help="run folder (default runs/<preset>)")
     parser.add_argument("--checkpoint-every", type=int, default=50, help="iterations between checkpoints")
     parser.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint.pt")
+    parser.add_argument(
+        "--init-policy",
+        default=None,
+        metavar="FILE",
+        help="start a new run from the network weights (and input normalisers) of a policy.pt or checkpoint.pt "
+        "trained with the same network, image size and frame stack; optimiser, dataset and envs start afresh "
+        "(goes on from a shipped policy, or from one whose checkpoint was lost)",
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.add_argument(
         "--max-minutes",
@@ -259,6 +267,24 @@ def _configs(args: argparse.Namespace) -> tuple[EnvConfig, PPOConfig, int]:
     return env_cfg, ppo_cfg, iterations
 
 
+def init_from_policy(path: str | Path, ppo: Any, env_cfg: EnvConfig) -> dict[str, Any]:
+    """Load the network weights of a ``policy.pt`` / ``checkpoint.pt`` into ``ppo.model``; returns where they came
+    from (``{"path", "env_steps"}``). ``ValueError`` naming both sides when the file's network does not fit."""
+    data = load_checkpoint(path, kind=POLICY_FORMAT)
+    trained = PPOConfig(**data["ppo_config"])
+    ours = ppo.cfg
+    fields = ["obs_mode", "network", "frame_stack", "asymmetric_critic"]
+    mismatched = [f"{f}={getattr(trained, f)!r} (this run: {getattr(ours, f)!r})" for f in fields
+                  if getattr(trained, f) != getattr(ours, f)]  # fmt: skip
+    size = data["env_config"]["image_size"]
+    if ours.obs_mode == "pixels" and size != env_cfg.image_size:
+        mismatched.append(f"image_size={size} (this run: {env_cfg.image_size})")
+    if mismatched:
+        raise ValueError(f"--init-policy {path} was trained with {', '.join(mismatched)}")
+    ppo.model.load_state_dict(data["model"] if "model" in data else data["ppo"]["model"])
+    return {"path": str(path), "env_steps": int(data.get("env_steps", 0))}
+
+
 def _launch_ranks(args: argparse.Namespace, argv: list[str]) -> int:
     """Re-run this command under ``torchrun`` with one process per GPU."""
     import subprocess
@@ -278,6 +304,8 @@ def train(argv: list[str] | None = None) -> Path:
     out = Path(args.out or f"runs/{args.preset}")
     rank = int(os.environ.get("RANK", "0"))
     checkpoint_path = out / ("checkpoint.pt" if rank == 0 else f"checkpoint.rank{rank}.pt")
+    if args.resume and args.init_policy:
+        raise ValueError("--init-policy starts a new run; --resume continues one: pass one of them")
     resumed = load_checkpoint(checkpoint_path) if args.resume else None
     if resumed is not None:
         env_cfg = EnvConfig(**resumed["env_config"])
@@ -314,6 +342,9 @@ def train(argv: list[str] | None = None) -> Path:
     ppo.sample_generator.manual_seed(ppo_cfg.seed * 2 + 1 + 7919 * rank)  # each rank explores differently
     runner = DaggerRunner(env, ppo, ScriptedExpert(env)) if ppo_cfg.teacher == "expert" else Runner(env, ppo)
     start_iteration, wall_offset = 0, 0.0
+    initialised_from = resumed.get("init_policy") if resumed is not None else None
+    if args.init_policy:
+        initialised_from = init_from_policy(args.init_policy, ppo, env_cfg)
     if resumed is not None:
         ppo.load_state_dict(resumed["ppo"])
         if isinstance(runner, DaggerRunner):
@@ -337,6 +368,7 @@ def train(argv: list[str] | None = None) -> Path:
                 "ppo": ppo.state_dict(),
                 "env_state": env.state_dict(),
                 "dagger": runner.state_dict() if isinstance(runner, DaggerRunner) else None,
+                "init_policy": initialised_from,
             },
             checkpoint_path,
         )
@@ -381,9 +413,10 @@ def train(argv: list[str] | None = None) -> Path:
             "format": POLICY_FORMAT,
             "env_config": _env_config_dict(env_cfg),
             "ppo_config": ppo_cfg.to_dict(),
-            "model": ppo.model.state_dict(),
+            "model": {k: v.cpu() for k, v in ppo.model.state_dict().items()},  # loads anywhere, GPU or not
             "iteration": iteration,
             "env_steps": runner.env_steps,
+            "init_policy": initialised_from,
         },
         out / "policy.pt",
     )

@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from monopick.rl.config import PPOConfig
-from monopick.rl.networks import PRESETS, ActorCritic
+from monopick.rl.networks import PRESETS, ActorCritic, SpatialSoftmax
 
 A = 7
 K = 12
@@ -32,7 +32,7 @@ def ids(params: object) -> set[int]:
 
 
 @pytest.mark.parametrize("image_size", [64, 84, 32])
-@pytest.mark.parametrize("network", ["paper", "fast"])
+@pytest.mark.parametrize("network", ["paper", "fast", "keypoints"])
 def test_pixel_output_shapes(network: str, image_size: int) -> None:
     cfg = PPOConfig(network=network)  # type: ignore[arg-type]
     m = ActorCritic(cfg, A, image_size=image_size, state_dim=K)
@@ -93,7 +93,7 @@ def test_fast_preset_shares_only_the_encoder() -> None:
     assert shared == ids(m.actor_encoder.parameters())
 
 
-@pytest.mark.parametrize("network", ["paper", "fast"])
+@pytest.mark.parametrize("network", ["paper", "fast", "keypoints"])
 def test_gradients_reach_both_branches(network: str) -> None:
     m = ActorCritic(PPOConfig(network=network), A, image_size=32, state_dim=K)  # type: ignore[arg-type]
     obs = m.normalize_obs(make_obs(6, 32, fresh_gen()))
@@ -164,3 +164,22 @@ def test_small_image_rejected() -> None:
         ActorCritic(PPOConfig(), A, image_size=16, state_dim=K)
     with pytest.raises(ValueError, match="image_size"):
         ActorCritic(PPOConfig(), A, state_dim=K)
+
+
+def test_spatial_softmax_finds_a_peak_where_it_is() -> None:
+    gen = fresh_gen()
+    h, w = 9, 13
+    maps = torch.randn(3, 4, h, w, generator=gen)
+    rows, cols = torch.randint(0, h, (3, 4), generator=gen), torch.randint(0, w, (3, 4), generator=gen)
+    peaks = maps.clone()
+    peaks.view(3, 4, -1).scatter_(2, (rows * w + cols).unsqueeze(-1), 60.0)  # softmax ~ one-hot at the peak
+    out = SpatialSoftmax()(peaks)
+    assert out.shape == (3, 12)
+    torch.testing.assert_close(out[:, :4], -1 + 2 * cols / (w - 1), atol=1e-6, rtol=0)
+    torch.testing.assert_close(out[:, 4:8], -1 + 2 * rows / (h - 1), atol=1e-6, rtol=0)
+    # the general case against a float64 reference
+    weights = torch.softmax(maps.double().flatten(2), -1).view(3, 4, h, w)
+    xs, ys = torch.linspace(-1, 1, w, dtype=torch.float64), torch.linspace(-1, 1, h, dtype=torch.float64)
+    mean_x, mean_y = (weights * xs).sum((2, 3)), (weights * ys[:, None]).sum((2, 3))
+    expected = torch.cat([mean_x, mean_y, maps.double().mean((2, 3))], 1)
+    torch.testing.assert_close(SpatialSoftmax()(maps).double(), expected, atol=1e-6, rtol=1e-6)

@@ -79,3 +79,35 @@ def test_max_minutes_stops_with_a_checkpoint_that_resumes(tmp_path, capsys):
     assert "time limit" in capsys.readouterr().out
     train([*SMOKE, "--iterations", "3", "--out", str(run), "--resume"])
     assert [r["iteration"] for r in rows(run)] == ["1", "2", "3"]
+
+
+def test_a_new_run_starts_from_a_policy_files_weights_and_a_mismatch_is_named(tmp_path, capsys):
+    base = train([*SMOKE, "--iterations", "1", "--out", str(tmp_path / "base")])
+    init = ["--init-policy", str(base / "policy.pt")]
+    warm = train([*SMOKE, "--iterations", "1", "--max-minutes", "0", *init, "--out", str(tmp_path / "warm")])
+    before, after = (load_checkpoint(run / "policy.pt", kind="monopick-policy-1") for run in (base, warm))
+    assert all(torch.equal(before["model"][k], after["model"][k]) for k in before["model"])
+    assert after["init_policy"] == {"path": str(base / "policy.pt"), "env_steps": before["env_steps"]}
+    fresh = load_checkpoint(train([*SMOKE, "--iterations", "1", "--max-minutes", "0", "--out", str(tmp_path / "f")])
+                            / "policy.pt", kind="monopick-policy-1")["model"]  # fmt: skip
+    assert not all(torch.equal(before["model"][k], fresh[k]) for k in fresh)  # the seed alone does not explain it
+    capsys.readouterr()
+    assert main([*SMOKE, "--image-size", "48", *init, "--out", str(tmp_path / "bad")]) == 2
+    assert "image_size=32 (this run: 48)" in capsys.readouterr().err
+    assert main([*SMOKE, "--ppo-network", "fast", *init, "--out", str(tmp_path / "bad2")]) == 2
+    assert "network='paper' (this run: 'fast')" in capsys.readouterr().err
+    assert main([*SMOKE, *init, "--resume", "--out", str(base)]) == 2
+    assert "pass one of them" in capsys.readouterr().err
+
+
+def test_resuming_a_run_logged_with_older_columns_rewrites_its_header(tmp_path):
+    run = train([*SMOKE, "--iterations", "2", "--max-minutes", "0", "--out", str(tmp_path / "run")])
+    old_columns = [c for c in CSV_COLUMNS if c != "val_loss"]
+    with (run / "metrics.csv").open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=old_columns)
+        writer.writeheader()
+        writer.writerow({c: "7" for c in old_columns})
+    train([*SMOKE, "--iterations", "1", "--out", str(run), "--resume"])
+    logged = rows(run)
+    assert list(logged[0]) == list(CSV_COLUMNS) and len(logged) == 2
+    assert logged[0]["iteration"] == "7" and logged[0]["val_loss"] == "" and logged[1]["iteration"] == "1"
