@@ -4,6 +4,7 @@ import torch
 
 from monopick import EnvConfig, PickPlaceEnv
 from monopick.expert import ScriptedExpert
+from monopick.kernels.observe import STATE_SLICES
 
 
 def test_expert_stacks_at_least_90_percent_of_16_on_cpu():
@@ -28,3 +29,23 @@ def test_expert_stacks_at_least_90_percent_of_16_on_cpu():
     assert (outcome["grasped"] >= outcome["lifted_aligned"]).all()
     assert (outcome["lifted_aligned"] >= outcome["stacked"]).all()
     assert (info["physics_resets"] == 0).all()
+
+
+def test_over_the_purple_cube_the_experts_height_answer_is_continuous_in_the_xy_error():
+    # A student that sees the held cube's xy error only roughly must not meet "down" on one side of a threshold
+    # and "back up" on the other (measured: the pixel student hovered there in 55 of 150 episodes).
+    offsets = torch.arange(0.0, 0.040, 0.0005)  # xy error of the held cube from its stack pose [m]
+    n = offsets.numel()
+    env = PickPlaceEnv(EnvConfig(num_envs=n, device="cpu", seed=5, image_size=8))
+    expert = ScriptedExpert(env)
+    state = env.reset()["state"].clone()
+    spec, s = env.cfg.scene, STATE_SLICES
+    rest = state[:, s["purple_pos"]] + torch.tensor([0.0, 0.0, 0.5 * (spec.white_size + spec.purple_size)])
+    white = rest + torch.stack([offsets, torch.zeros(n), torch.full((n,), 0.02)], 1)  # 2 cm above the stack pose
+    state[:, s["white_pos"]] = white
+    state[:, s["grip_pos"]] = white  # in the hand: at the grip centre, fingers shut on its width
+    state[:, s["fingers"]] = 0.4 * spec.white_size
+    state[:, s["white_quat"]] = torch.tensor([0.0, 0.0, 0.0, 1.0])
+    up = expert({"state": state})[:, 2]
+    assert up[0] < 0 and up[-1] > 0  # on the stack pose it comes down; far off it goes back up to carry
+    assert (up[1:] - up[:-1]).abs().max() < 0.05, up  # and nowhere in between does the answer jump
