@@ -1,8 +1,11 @@
 #!/bin/sh
 # The GPU figures the open issues ask for, in one device call (after the wheels are staged; see DEVELOPERS.md).
-# Usage on the device machine: sh benchmarks/gpu_checklist.sh   (writes logs under $OUT, or ./gpu_out)
-OUT=${OUT:-gpu_out}
-mkdir -p "$OUT"
+# Usage on the device machine: sh benchmarks/gpu_checklist.sh
+# Only 8 files come back from a device call: the outputs are written to runs/gpu_checklist and come back as
+# $OUT/checklist.tar.gz (or ./gpu_out), with all.log beside it.
+RETURN=${OUT:-gpu_out}
+OUT=runs/gpu_checklist
+mkdir -p "$OUT" "$RETURN"
 export PYTHONPATH=${PYTHONPATH:-/tmp/site} PYTHONUNBUFFERED=1
 python3 -m pip install -q --no-deps --no-build-isolation -e . > "$OUT/pip.log" 2>&1 || { cat "$OUT/pip.log"; exit 1; }
 nvidia-smi --query-gpu=name,driver_version --format=csv,noheader
@@ -16,3 +19,4 @@ date +%T; timeout 80 python3 -m benchmarks.train_step --device cuda --num-envs 4
 date +%T; NCCL_NVLS_ENABLE=0 timeout 40 python3 -m torch.distributed.run --standalone --nproc-per-node 1 -m monopick.train --preset gpu-state \
   --iterations 5 --out "$OUT/torchrun1" --quiet 2>&1 | quiet | tail -3
 date +%T
+tar czf "$RETURN/checklist.tar.gz" -C "$OUT" . && cp "$OUT/all.log" "$RETURN/"
