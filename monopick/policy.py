@@ -46,7 +46,7 @@ def load_actor_critic(path: str | Path) -> tuple[torch.nn.Module, PPOConfig, int
     """The networks of a ``policy.pt`` or ``checkpoint.pt`` written by ``monopick train``, on the CPU in eval mode,
     with their PPO config and the image size they were trained on."""
     from .rl.networks import ActorCritic
-    from .train import POLICY_FORMAT, load_checkpoint
+    from .train import POLICY_FORMAT, load_checkpoint, network_weights
 
     data = load_checkpoint(path, kind=POLICY_FORMAT)
     ppo_cfg = PPOConfig(**data["ppo_config"])
@@ -54,9 +54,8 @@ def load_actor_critic(path: str | Path) -> tuple[torch.nn.Module, PPOConfig, int
     model = ActorCritic(
         ppo_cfg, ACTION_DIM, image_size=image_size if ppo_cfg.obs_mode == "pixels" else None, state_dim=STATE_DIM
     )
-    weights = data["model"] if "model" in data else data["ppo"]["model"]
     try:
-        model.load_state_dict(weights)
+        model.load_state_dict(network_weights(data))
     except RuntimeError as error:
         raise ValueError(f"{path} does not fit a {ppo_cfg.obs_mode} policy of this env: {error}") from error
     return model.eval(), ppo_cfg, image_size

@@ -148,6 +148,11 @@ def load_checkpoint(path: str | Path, kind: str = CHECKPOINT_FORMAT) -> dict:
     return data
 
 
+def network_weights(data: dict) -> dict[str, torch.Tensor]:
+    """The network's ``state_dict`` in a loaded ``policy.pt`` (``model``) or ``checkpoint.pt`` (``ppo.model``)."""
+    return data["model"] if "model" in data else data["ppo"]["model"]
+
+
 def _upgrade_columns(path: Path) -> None:
     """Rewrite a ``metrics.csv`` of an older version under today's :data:`CSV_COLUMNS` (new columns empty), so
     that a resumed run appends rows that match its header."""
@@ -281,7 +286,7 @@ def init_from_policy(path: str | Path, ppo: Any, env_cfg: EnvConfig) -> dict[str
         mismatched.append(f"image_size={size} (this run: {env_cfg.image_size})")
     if mismatched:
         raise ValueError(f"--init-policy {path} was trained with {', '.join(mismatched)}")
-    ppo.model.load_state_dict(data["model"] if "model" in data else data["ppo"]["model"])
+    ppo.model.load_state_dict(network_weights(data))
     return {"path": str(path), "env_steps": int(data.get("env_steps", 0))}
 
 

@@ -82,7 +82,6 @@ class DaggerRunner:
         self.counted = slice(self.trained, n) if self.held else slice(self.kept, n)
         self.stats = EpisodeStats(n - self.counted.start, device)
         self.holdout_square_error = torch.zeros(ppo.action_dim, device=device)  # summed over this iteration
-        self.loss_weights = torch.ones(ppo.action_dim, device=device)
         self.obs: Obs | None = None
         self.env_steps = 0
         self._params = list(ppo.model.actor_parameters())
@@ -122,13 +121,14 @@ class DaggerRunner:
             self.stats.update(reward[c], terminated[c].bool(), truncated[c].bool(), counted_info)
         self.obs = obs
 
-    def _update(self) -> torch.Tensor:
+    def _update(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """The regression; returns its mean loss and the per-action weights (A,) it divided the errors by."""
         ppo, cfg, model = self.ppo, self.ppo.cfg, self.ppo.model
         filled = min(self.stored, self.labels.shape[0])
         newest = torch.arange(self.stored - self.batch_size, self.stored, device=ppo.device) % self.labels.shape[0]
         model.update_normalizers({k: buf[newest] for k, buf in self.buffer.items() if k != "rgb"})
         minibatch = self.batch_size // cfg.num_minibatches
-        weights = self.loss_weights = 1.0 / (self.labels[:filled].var(0) + 1e-4)
+        weights = 1.0 / (self.labels[:filled].var(0) + 1e-4)
         losses = []
         for _ in range(cfg.mini_epochs * cfg.num_minibatches):
             index = torch.randint(filled, (minibatch,), generator=ppo.minibatch_generator, device=ppo.device)
@@ -145,7 +145,7 @@ class DaggerRunner:
             ppo.optimizer.step()
             losses.append(loss.detach())
         ppo.iteration += 1
-        return torch.stack(losses).mean()
+        return torch.stack(losses).mean(), weights
 
     def train_iteration(self) -> dict[str, float]:
         """One collection + one regression; metrics as floats (``actor_loss``: the variance-weighted imitation MSE on
@@ -159,19 +159,20 @@ class DaggerRunner:
         if self.ppo.device.type == "cuda":
             torch.cuda.synchronize(self.ppo.device)
         t1 = time.perf_counter()
-        loss = self._update()
+        loss, weights = self._update()
         holdout_steps = self.ppo.cfg.horizon * self.held
-        val_loss = (self.holdout_square_error * self.loss_weights).sum() / max(holdout_steps * self.ppo.action_dim, 1)
+        val_loss = (self.holdout_square_error * weights).sum() / max(holdout_steps * self.ppo.action_dim, 1)
         self.holdout_square_error.zero_()
         loss, val_loss = torch.stack([loss, val_loss]).tolist()  # the host sync
         t2 = time.perf_counter()
-        self.env_steps += self.ppo.cfg.horizon * self.env.num_envs
+        steps = self.ppo.cfg.horizon * self.env.num_envs
+        self.env_steps += steps
         out = {"actor_loss": loss, "lr": self.ppo.cfg.lr, "teacher_share": share, "env_steps": float(self.env_steps)}
         out["val_loss"] = val_loss if self.held else float("nan")
         out.update({f"episode/{k}": v for k, v in self.stats.pop().items()})
         out["time/collect_s"] = t1 - t0
         out["time/update_s"] = t2 - t1
-        out["time/steps_per_s"] = self.ppo.cfg.horizon * self.env.num_envs / max(t2 - t0, 1e-9)
+        out["time/steps_per_s"] = steps / max(t2 - t0, 1e-9)
         return out
 
     def state_dict(self) -> dict[str, Any]:
