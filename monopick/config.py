@@ -103,6 +103,10 @@ class EnvConfig:
             raise ValueError(f"EnvConfig.fov_deg must be in (0, 180), got {self.fov_deg}")
         if not self.policy_dt > 0.0:
             raise ValueError(f"EnvConfig.policy_dt must be > 0, got {self.policy_dt}")
+        if not (self.reward_alpha > 0.0 and self.reward_gamma > 0.0):
+            raise ValueError(
+                f"EnvConfig.reward_alpha and reward_gamma must be > 0, got {self.reward_alpha}, {self.reward_gamma}"
+            )
         if self.renderer not in RENDERERS:
             raise ValueError(f"EnvConfig.renderer must be one of {RENDERERS}, got {self.renderer!r}")
         if (self.depth or self.shadows) and self.renderer != "warp":

@@ -217,6 +217,13 @@ def build_parser(ppo_defaults: PPOConfig | None = None) -> argparse.ArgumentPars
     parser.add_argument("--image-size", type=int, default=None)
     parser.add_argument("--device", default=None)
     parser.add_argument("--renderer", default=None, choices=("warp", "newton"))
+    parser.add_argument(
+        "--reward-alpha",
+        type=float,
+        default=None,
+        help="gain alpha of the reward's distance term r_dis [1/m] (default 10: with the five distances summed, "
+        "r_dis fades beyond ~5 cm; 2 matches the authors' code, which averages them)",
+    )
     parser.add_argument("--out", default=None, help="run folder (default runs/<preset>)")
     parser.add_argument("--checkpoint-every", type=int, default=50, help="iterations between checkpoints")
     parser.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint.pt")
@@ -259,7 +266,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 def _configs(args: argparse.Namespace) -> tuple[EnvConfig, PPOConfig, int]:
     preset = PRESETS[args.preset]
     env_settings = dict(preset["env"])
-    for name in ("num_envs", "image_size", "device", "renderer"):
+    for name in ("num_envs", "image_size", "device", "renderer", "reward_alpha"):
         if getattr(args, name) is not None:
             env_settings[name] = getattr(args, name)
     env_cfg = EnvConfig(**env_settings)
@@ -279,6 +286,8 @@ def init_from_policy(path: str | Path, ppo: Any, env_cfg: EnvConfig) -> dict[str
     trained = PPOConfig(**data["ppo_config"])
     ours = ppo.cfg
     fields = ["obs_mode", "network", "frame_stack", "asymmetric_critic"]
+    if ours.frame_stack > 1:  # the same weights would see frames spaced differently
+        fields.append("frame_stride")
     mismatched = [f"{f}={getattr(trained, f)!r} (this run: {getattr(ours, f)!r})" for f in fields
                   if getattr(trained, f) != getattr(ours, f)]  # fmt: skip
     size = data["env_config"]["image_size"]

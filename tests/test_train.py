@@ -38,12 +38,20 @@ def test_resume_continues_exactly_like_an_uninterrupted_run(tmp_path):
         ([*SMOKE, "--ppo-num-minibatches", "3"], "must divide"),
         ([*SMOKE, "--num-envs", "0"], "num_envs"),
         ([*SMOKE, "--iterations", "0"], "iterations"),
+        ([*SMOKE, "--reward-alpha", "-1"], "reward_alpha"),
+        ([*SMOKE, "--reward-alpha", "nan"], "reward_alpha"),
     ],
 )
 def test_bad_runs_fail_before_training(tmp_path, capsys, argv, message):
     assert main([*argv, "--out", str(tmp_path / "run")]) == 2
     assert message in capsys.readouterr().err
     assert not (tmp_path / "run" / "checkpoint.pt").exists()
+
+
+def test_reward_alpha_is_written_into_the_runs_env_config(tmp_path):
+    alpha = float(torch.empty(()).uniform_(0.5, 5.0))
+    run = train([*SMOKE, "--iterations", "1", "--reward-alpha", str(alpha), "--out", str(tmp_path / "run")])
+    assert load_checkpoint(run / "checkpoint.pt")["env_config"]["reward_alpha"] == alpha
 
 
 def test_missing_or_corrupt_checkpoints_are_named(tmp_path, capsys):
@@ -96,6 +104,11 @@ def test_a_new_run_starts_from_a_policy_files_weights_and_a_mismatch_is_named(tm
     assert "image_size=32 (this run: 48)" in capsys.readouterr().err
     assert main([*SMOKE, "--ppo-network", "fast", *init, "--out", str(tmp_path / "bad2")]) == 2
     assert "network='paper' (this run: 'fast')" in capsys.readouterr().err
+    stacked = [*SMOKE, "--ppo-frame-stack", "2"]
+    two = train([*stacked, "--iterations", "1", "--max-minutes", "0", "--out", str(tmp_path / "two")])
+    assert main([*stacked, "--ppo-frame-stride", "3", "--init-policy", str(two / "policy.pt"),
+                 "--out", str(tmp_path / "bad3")]) == 2  # fmt: skip
+    assert "frame_stride=1 (this run: 3)" in capsys.readouterr().err
     assert main([*SMOKE, *init, "--resume", "--out", str(base)]) == 2
     assert "pass one of them" in capsys.readouterr().err
 
