@@ -22,6 +22,7 @@ import warp as wp
 from newton.sensors import SensorCamera
 
 from benchmarks.common import median_seconds
+from kernels import raycast
 from monopick.camera import RayCastCamera, look_at
 
 
@@ -117,14 +118,29 @@ def bench(args: argparse.Namespace, num_envs: int, size: int, device: wp.context
     model, state, eyes, targets = build(num_envs, device)
     poses = camera_poses(eyes, targets, device)
     row = {"device": str(device), "scene": args.scene, "num_envs": num_envs, "size": size, "shadows": args.shadows}
+    row["fast_math"] = args.fast_math
 
     camera = RayCastCamera.like_sensor_camera(model, size, size, args.fov, shadows=args.shadows)
     rgb = wp.empty((num_envs, 3, size, size), dtype=wp.uint8, device=device)
-    seconds = time_frames(lambda: camera.render(state.body_q, poses, rgb), device, args.repeats, args.warmup)
     row["slots_per_world"] = camera.slot_count / num_envs
-    row["ours_ms"] = 1e3 * seconds
+    # Every tuning asked for is timed ("tunings"); the row's figure is the camera's default tuning if it was among
+    # them, else the first.
+    default = (camera.pixel_tile, camera.block_dim)
+    tunings = []
+    for tile in args.tiles or [camera.pixel_tile]:
+        for block_dim in args.block_dims or [camera.block_dim]:
+            camera.pixel_tile, camera.block_dim = tile, block_dim
+            ms = 1e3 * time_frames(lambda: camera.render(state.body_q, poses, rgb), device, args.repeats, args.warmup)
+            is_default = (tile, block_dim) == default
+            tunings.append({"tile": f"{tile[0]}x{tile[1]}", "block_dim": block_dim, "ms": ms, "default": is_default})
+    chosen = next((t for t in tunings if t["default"]), tunings[0])
+    seconds = 1e-3 * chosen["ms"]
+    row.update(tile=chosen["tile"], block_dim=chosen["block_dim"])
+    row["ours_ms"] = chosen["ms"]
     row["ours_images_per_s"] = num_envs / seconds
     row["ours_bytes_per_s"] = rgb.capacity / seconds
+    if len(tunings) > 1:
+        row["tunings"] = tunings
 
     if not args.no_newton:
         sensor = SensorCamera(model)
@@ -153,9 +169,9 @@ def bench(args: argparse.Namespace, num_envs: int, size: int, device: wp.context
 
 def markdown(rows: list[dict]) -> str:
     lines = [
-        "| device | N | size | ours ms | ours img/s | ours GB/s | Newton ms (refit+render) | Newton render ms "
-        "| Newton img/s | speed-up |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "| device | N | size | tile | block | ours ms | ours img/s | ours GB/s | Newton ms (refit+render) "
+        "| Newton render ms | Newton img/s | speed-up |",
+        "|---|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in rows:
         newton_cols = (
@@ -165,10 +181,33 @@ def markdown(rows: list[dict]) -> str:
             else "- | - | - | -"
         )
         lines.append(
-            f"| {r['device']} | {r['num_envs']} | {r['size']} | {r['ours_ms']:.3f} | {r['ours_images_per_s']:,.0f} | "
+            f"| {r['device']} | {r['num_envs']} | {r['size']} | {r['tile']} | {r['block_dim']} | {r['ours_ms']:.3f} | "
+            f"{r['ours_images_per_s']:,.0f} | "
             f"{r['ours_bytes_per_s'] / 1e9:.3f} | {newton_cols} |"
         )
+    tuned = [(r, t) for r in rows for t in r.get("tunings", [])]
+    if tuned:
+        lines += [
+            "",
+            "| device | N | size | tile | block | ours ms | ours img/s |",
+            "|---|---:|---:|---|---:|---:|---:|",
+        ]
+        for r, t in tuned:
+            mark = " (default)" if t["default"] else ""
+            lines.append(
+                f"| {r['device']} | {r['num_envs']} | {r['size']} | {t['tile']}{mark} | {t['block_dim']} | "
+                f"{t['ms']:.3f} | {r['num_envs'] / (1e-3 * t['ms']):,.0f} |"
+            )
     return "\n".join(lines)
+
+
+def _tile(text: str) -> tuple[int, int]:
+    """``"8x4"`` -> ``(8, 4)``."""
+    try:
+        width, height = (int(part) for part in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"a tile is WIDTHxHEIGHT in pixels, e.g. 8x4; got {text!r}") from None
+    return width, height
 
 
 def main() -> None:
@@ -181,10 +220,19 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--warmup", type=int, default=2)
     parser.add_argument("--no-newton", action="store_true", help="time RayCastCamera only")
+    parser.add_argument(
+        "--tiles", type=_tile, nargs="+", help="pixel tiles WxH of ours to time (default: the camera's own)"
+    )
+    parser.add_argument("--block-dims", type=int, nargs="+", help="GPU block sizes of ours to time (default: 256)")
+    parser.add_argument(
+        "--fast-math", action="store_true", help="compile our kernels with CUDA fast math (approximate div and sqrt)"
+    )
     parser.add_argument("--device", default=None, help="warp device; default cuda:0 if present, else cpu")
     args = parser.parse_args()
 
     wp.config.quiet = True
+    if args.fast_math:
+        wp.set_module_options({"fast_math": True}, module=raycast)
     device = wp.get_device(args.device or ("cuda:0" if wp.get_cuda_device_count() > 0 else "cpu"))
     rows = []
     for size in args.sizes:

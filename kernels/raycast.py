@@ -11,8 +11,10 @@ Three launches per frame:
 2. :func:`cull_views` (``dim = view_count``) lists, per view, the slots whose bounding sphere can be in the image,
    nearest first, each with the pixel rectangle it may cover: a pixel then skips most shapes with four integer
    compares and stops at the first shape that lies wholly behind its current hit.
-3. :func:`render_views` (``dim = (view_count, height, width)``) casts one primary ray per pixel centre and writes
-   the shaded colour (and optionally depth and the hit shape index).
+3. :func:`render_views` (``dim = (view_count, height * width)``) casts one primary ray per pixel centre and writes
+   the shaded colour (and optionally depth and the hit shape index). Consecutive threads walk the image in small
+   rectangular tiles rather than rows, so the 32 rays of a GPU warp stay close together and tend to meet the
+   same shapes and take the same branches.
 
 Conventions: SI units (metres); the camera looks along its local ``-Z`` axis with ``+Y`` up and ``+X`` right
 (USD/OpenGL, as Newton's ``SensorCamera``); image row 0 is the top. Shape colours are sRGB in ``[0, 1]``
@@ -497,8 +499,23 @@ def _occluded(
     return False
 
 
+@wp.func
+def _tiled_pixel(index: int, width: int, tile_width: int, tile_height: int) -> wp.vec2i:
+    """Pixel ``(x, y)`` of the ``index``-th thread of a view when the image is walked tile by tile, each tile of
+    ``tile_width x tile_height`` pixels row by row, tiles row by row; both sides must divide the image's."""
+    per_tile = tile_width * tile_height
+    tile = index // per_tile
+    within = index - tile * per_tile
+    tiles_per_row = width // tile_width
+    tile_row = tile // tiles_per_row
+    tile_col = tile - tile_row * tiles_per_row
+    return wp.vec2i(tile_col * tile_width + within % tile_width, tile_row * tile_height + within // tile_width)
+
+
 @wp.kernel(enable_backward=False)
 def render_views(
+    tile_width_in: int,
+    tile_height_in: int,
     inv_focal_in: float,
     camera_pose_in: wp.array(dtype=wp.transform),
     world_slot_start_in: wp.array(dtype=wp.int32),
@@ -528,6 +545,8 @@ def render_views(
     """Ray-cast one pinhole pixel of one view: view ``i`` sees world ``i`` (plus the global shapes).
 
     Args:
+        tile_width_in, tile_height_in: Pixel tile walked by consecutive threads (:func:`_tiled_pixel`); each
+            divides the image's width and height respectively. ``(width, 1)`` walks the image row by row.
         inv_focal_in: ``1 / f`` with ``f = (width / 2) / tan(hfov / 2)`` the focal length [px] (square pixels).
         camera_pose_in: World-frame camera pose per view [m], shape ``(view_count,)``; looks along local -Z.
         world_slot_start_in: First slot of each world, CSR offsets, shape ``(view_count + 1,)``; shadow rays test
@@ -552,9 +571,12 @@ def render_views(
         shape_index_out: Model shape index of the hit, -1 on a miss, shape ``(view_count, height, width)``;
             an empty array skips it.
     """
-    view, py, px = wp.tid()
+    view, index = wp.tid()
     height = rgb_out.shape[2]
     width = rgb_out.shape[3]
+    pixel = _tiled_pixel(index, width, tile_width_in, tile_height_in)
+    px = pixel[0]
+    py = pixel[1]
 
     pose = camera_pose_in[view]
     # Pixel centres, image row 0 at the top (+Y up in the camera frame).

@@ -22,6 +22,9 @@ _RENDERED_TYPES = (
 )
 _MAX_IMAGE_SIDE = 4096
 _DEFAULT_BACKGROUND = (0.62, 0.75, 0.88)
+_DEFAULT_BLOCK_DIM = 256
+_PIXEL_TILES = ((8, 4), (4, 8), (16, 2))
+"""Tiles of one GPU warp (32 pixels) tried in order; the first that divides the image is used."""
 
 # What SensorCamera renders with create_default_light() and its default ambient light and clear colour.
 _SENSOR_AMBIENT_SKY = (0.2, 0.2, 0.225)
@@ -56,6 +59,20 @@ def look_at(eye: Sequence[float], target: Sequence[float]) -> wp.transform:
     right /= np.linalg.norm(right)
     rot = np.stack([right, np.cross(right, forward), -forward], axis=1)
     return wp.transform(wp.vec3(*eye), wp.quat_from_matrix(wp.mat33(*rot.ravel())))
+
+
+def _check_pixel_tile(tile: tuple[int, int], width: int, height: int) -> None:
+    tile_width, tile_height = tile
+    if tile_width < 1 or tile_height < 1 or width % tile_width or height % tile_height:
+        raise ValueError(f"pixel_tile {tile} must divide the {width}x{height} image (width, height)")
+
+
+def _default_pixel_tile(width: int, height: int) -> tuple[int, int]:
+    """The first of :data:`_PIXEL_TILES` that divides the image; rows otherwise."""
+    for tile_width, tile_height in _PIXEL_TILES:
+        if width % tile_width == 0 and height % tile_height == 0:
+            return tile_width, tile_height
+    return width, 1
 
 
 class RayCastCamera:
@@ -145,6 +162,11 @@ class RayCastCamera:
         self.world_count = world_count
         self.focal_px = 0.5 * self.width / math.tan(math.radians(self.fov_deg) / 2.0)
         """Focal length [px], the same horizontally and vertically."""
+        self.pixel_tile = _default_pixel_tile(self.width, self.height)
+        """``(width, height)`` [px] of the tile that consecutive GPU threads walk; both must divide the image's
+        sides. ``(width, 1)`` walks row by row. A tuning knob (``benchmarks/render.py --tiles``)."""
+        self.block_dim = _DEFAULT_BLOCK_DIM
+        """Threads per GPU block of the per-pixel launch. A tuning knob (``benchmarks/render.py --block-dims``)."""
 
         up = np.zeros(3)
         up[int(model.up_axis)] = 1.0
@@ -344,10 +366,14 @@ class RayCastCamera:
             outputs=[self._view_slot, self._view_box, self._view_near, self._view_slot_count],
             device=self.device,
         )
+        _check_pixel_tile(self.pixel_tile, w, h)
+        tile_width, tile_height = self.pixel_tile
         wp.launch(
             raycast.render_views,
-            dim=(n, h, w),
+            dim=(n, h * w),
             inputs=[
+                tile_width,
+                tile_height,
                 1.0 / self.focal_px,
                 camera_poses,
                 self._world_slot_start,
@@ -377,4 +403,5 @@ class RayCastCamera:
                 shape_index_out if shape_index_out is not None else self._no_index,
             ],
             device=self.device,
+            block_dim=self.block_dim,
         )

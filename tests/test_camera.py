@@ -255,6 +255,28 @@ def test_every_output_pixel_is_written(rng: np.random.Generator):
     assert np.all((depth_a == 0.0) == (ids_a == -1)), "depth must be 0 exactly where nothing is hit"
 
 
+def test_every_pixel_tile_walks_to_the_same_image(rng: np.random.Generator):
+    width, height = 24, 20
+    model, state = _random_scene(rng, world_count=2, objects=6)
+    poses = _random_poses(rng, 2)
+    camera = RayCastCamera(model, width, height, shadows=True)
+    assert camera.pixel_tile == (8, 4)
+    images = []
+    for tile in ((8, 4), (width, 1), (4, 5), (1, height), (width, height)):
+        camera.pixel_tile = tile
+        rgb = wp.array(rng.integers(0, 256, (2, 3, height, width), dtype=np.uint8), dtype=wp.uint8, device=DEVICE)
+        ids = wp.array(rng.integers(-9, 9, (2, height, width), dtype=np.int32), dtype=wp.int32, device=DEVICE)
+        camera.render(state.body_q, poses, rgb, shape_index_out=ids)
+        images.append((rgb.numpy(), ids.numpy()))
+    for rgb_np, ids_np in images[1:]:
+        np.testing.assert_array_equal(rgb_np, images[0][0])
+        np.testing.assert_array_equal(ids_np, images[0][1])
+    camera.pixel_tile = (5, 4)
+    with pytest.raises(ValueError, match="pixel_tile"):
+        camera.render(state.body_q, poses, rgb)
+    assert RayCastCamera(model, 30, 18).pixel_tile == (30, 1)  # no warp-sized tile divides 30x18: rows
+
+
 def test_renders_in_place_into_torch_tensor(rng: np.random.Generator):
     torch = pytest.importorskip("torch")
     model, state = _random_scene(rng, world_count=2, objects=4)

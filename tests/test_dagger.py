@@ -133,6 +133,22 @@ def test_the_student_fits_a_teacher_it_can_represent(rng):
     assert losses[-1] < 0.1 * losses[0], losses
 
 
+def test_the_lr_falls_linearly_over_teacher_lr_decay_iterations_then_stays(rng):
+    lr, final, decay = float(rng.uniform(1e-4, 1e-2)), float(rng.uniform(0.05, 0.5)), int(rng.integers(2, 5))
+    runner, _, _ = make_runner(rng, lr=lr, teacher_lr_decay=decay, teacher_lr_final=final)
+    used = []
+    for _ in range(decay + 2):
+        used.append(runner.train_iteration()["lr"])
+        assert float(runner.ppo.optimizer.param_groups[0]["lr"]) == pytest.approx(used[-1], rel=1e-6)
+    expected = [lr * (1.0 - (1.0 - final) * min(k / decay, 1.0)) for k in range(decay + 2)]
+    assert used == pytest.approx(expected, rel=1e-6)
+    constant, _, _ = make_runner(rng, lr=lr)
+    assert [constant.train_iteration()["lr"] for _ in range(2)] == [lr, lr]
+    for bad in ({"teacher_lr_decay": -1}, {"teacher_lr_final": 0.0}, {"teacher_lr_final": 1.5}):
+        with pytest.raises(ConfigError, match=next(iter(bad))):
+            make_runner(rng, **bad)
+
+
 def test_a_buffer_smaller_than_one_iteration_is_refused(rng):
     with pytest.raises(ConfigError, match="teacher_buffer"):
         make_runner(rng, num_envs=4, horizon=3, buffer=11)

@@ -122,7 +122,8 @@ class PPOConfig:
     # -------------------------------------------------------- teacher (DAgger)
     teacher: Literal["none", "expert"] = "none"
     """'expert': train the actor by DAgger on the scripted expert instead of PPO; it regresses the expert's action
-    (MSE, mini_epochs x num_minibatches Adam steps at fixed lr per iteration) on the states its own actions reach"""
+    (MSE, mini_epochs x num_minibatches Adam steps per iteration, lr as teacher_lr_decay says) on the states its own
+    actions reach"""
     teacher_iterations: int = 40
     """DAgger: the share of steps the expert drives falls linearly from 1 to 0 over this many iterations"""
     teacher_buffer: int = 262144
@@ -133,6 +134,11 @@ class PPOConfig:
     teacher_holdout: float = 0.0
     """DAgger: this share of the envs (the last ones) never enters the dataset; they log ``val_loss`` (the imitation
     loss on scenes the actor was never trained on) and, when > 0, the success rates count only them"""
+    teacher_lr_decay: int = 0
+    """DAgger: the lr falls linearly from lr to teacher_lr_final * lr over this many iterations, then stays there
+    (0 = constant lr); late, small steps keep the final weights close to the run's average instead of its last swing"""
+    teacher_lr_final: float = 0.1
+    """DAgger: the lr at the end of teacher_lr_decay, as a fraction of lr, in (0, 1]"""
 
     def __post_init__(self) -> None:
         hints = _type_hints()
@@ -154,6 +160,10 @@ class PPOConfig:
                 raise ConfigError(f"{name} must be in [0, 1), got {getattr(self, name)}")
         if self.augment_shift < 0:
             raise ConfigError(f"augment_shift must be >= 0, got {self.augment_shift}")
+        if self.teacher_lr_decay < 0:
+            raise ConfigError(f"teacher_lr_decay must be >= 0 iterations, got {self.teacher_lr_decay}")
+        if not 0.0 < self.teacher_lr_final <= 1.0:
+            raise ConfigError(f"teacher_lr_final must be in (0, 1], got {self.teacher_lr_final}")
         for name in positive_ints:
             if int(getattr(self, name)) < 1:
                 raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")

@@ -11,7 +11,8 @@ what the paper allows (RGB + CPE; the teacher is not deployed, like an asymmetri
    ``teacher_floor`` share of the envs stays with the teacher: a student that stops grasping would otherwise stop
    bringing carry and place states into the dataset, and forget them (measured: ``benchmarks/imitation_error.py``);
 3. the actor regresses the teacher's action with ``mini_epochs * num_minibatches`` Adam steps on minibatches drawn
-   uniformly from the latest ``teacher_buffer`` pairs. The squared error of each action number is divided by that
+   uniformly from the latest ``teacher_buffer`` pairs, at ``lr`` or, with ``teacher_lr_decay``, at an lr that
+   falls linearly to ``teacher_lr_final * lr``. The squared error of each action number is divided by that
    number's variance over the dataset: the gripper command (+-1) would otherwise drown the small pose deltas that
    decide whether the fingers end up around the cube.
 
@@ -91,6 +92,15 @@ class DaggerRunner:
         """Probability that the teacher drives a step in the next iteration (``beta``)."""
         return max(0.0, 1.0 - self.ppo.iteration / self.ppo.cfg.teacher_iterations)
 
+    @property
+    def lr(self) -> float:
+        """Learning rate of the next regression: ``lr``, decayed linearly over ``teacher_lr_decay`` iterations."""
+        cfg = self.ppo.cfg
+        if cfg.teacher_lr_decay == 0:
+            return cfg.lr
+        progress = min(self.ppo.iteration / cfg.teacher_lr_decay, 1.0)
+        return cfg.lr * (1.0 - (1.0 - cfg.teacher_lr_final) * progress)
+
     def reset(self) -> None:
         self.obs = self.env.reset()
 
@@ -128,6 +138,7 @@ class DaggerRunner:
         newest = torch.arange(self.stored - self.batch_size, self.stored, device=ppo.device) % self.labels.shape[0]
         model.update_normalizers({k: buf[newest] for k, buf in self.buffer.items() if k != "rgb"})
         minibatch = self.batch_size // cfg.num_minibatches
+        ppo.set_lr(self.lr)
         weights = 1.0 / (self.labels[:filled].var(0) + 1e-4)
         losses = []
         for _ in range(cfg.mini_epochs * cfg.num_minibatches):
@@ -153,7 +164,7 @@ class DaggerRunner:
         without a holdout)."""
         if self.obs is None:
             self.reset()
-        share = self.teacher_share
+        share, lr = self.teacher_share, self.lr
         t0 = time.perf_counter()
         self._collect()
         if self.ppo.device.type == "cuda":
@@ -167,7 +178,7 @@ class DaggerRunner:
         t2 = time.perf_counter()
         steps = self.ppo.cfg.horizon * self.env.num_envs
         self.env_steps += steps
-        out = {"actor_loss": loss, "lr": self.ppo.cfg.lr, "teacher_share": share, "env_steps": float(self.env_steps)}
+        out = {"actor_loss": loss, "lr": lr, "teacher_share": share, "env_steps": float(self.env_steps)}
         out["val_loss"] = val_loss if self.held else float("nan")
         out.update({f"episode/{k}": v for k, v in self.stats.pop().items()})
         out["time/collect_s"] = t1 - t0

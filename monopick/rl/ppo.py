@@ -263,6 +263,10 @@ class PPO:
         """Current learning rate (reads the device tensor: a host sync)."""
         return float(self._lr.item())
 
+    def set_lr(self, lr: float) -> None:
+        """Set the learning rate of the next optimiser steps (a device-tensor write, no host sync)."""
+        self._lr.fill_(lr)
+
     def _denormalize_value(self, v: torch.Tensor) -> torch.Tensor:
         return self.value_normalizer.denormalize(v) if self.value_normalizer is not None else v
 
