@@ -127,7 +127,10 @@ def bench(args: argparse.Namespace, num_envs: int, size: int, device: wp.context
     # them, else the first.
     default = (camera.pixel_tile, camera.block_dim)
     tunings = []
-    for tile in args.tiles or [camera.pixel_tile]:
+    tiles = [t for t in args.tiles or [camera.pixel_tile] if size % t[0] == 0 and size % t[1] == 0]
+    if not tiles:
+        raise SystemExit(f"none of the tiles {args.tiles} divides {size}x{size}")
+    for tile in tiles:
         for block_dim in args.block_dims or [camera.block_dim]:
             camera.pixel_tile, camera.block_dim = tile, block_dim
             ms = 1e3 * time_frames(lambda: camera.render(state.body_q, poses, rgb), device, args.repeats, args.warmup)
@@ -221,7 +224,10 @@ def main() -> None:
     parser.add_argument("--warmup", type=int, default=2)
     parser.add_argument("--no-newton", action="store_true", help="time RayCastCamera only")
     parser.add_argument(
-        "--tiles", type=_tile, nargs="+", help="pixel tiles WxH of ours to time (default: the camera's own)"
+        "--tiles",
+        type=_tile,
+        nargs="+",
+        help="pixel tiles WxH of ours to time, those that divide the image (default: the camera's own)",
     )
     parser.add_argument("--block-dims", type=int, nargs="+", help="GPU block sizes of ours to time (default: 256)")
     parser.add_argument(
