@@ -38,7 +38,8 @@ def _smoothed(steps: list[float], values: list[float], window: int) -> tuple[lis
 def plot_run(folder: Path) -> list[Path]:
     """Reward and actor / critic loss over training (the paper's Figures 5 and 6): ``reward.png``, ``losses.png``.
 
-    A DAgger run has no critic loss: its right panel shows the teacher's share of control.
+    A DAgger run has no critic loss: its right panel shows its schedules, the teacher's share of control and the
+    learning rate as a fraction of its first value.
     """
     plt = _pyplot()
     steps, columns = read_metrics(folder)
@@ -59,12 +60,12 @@ def plot_run(folder: Path) -> list[Path]:
         twin.plot(*_smoothed(steps, column(name), window), "--", label=name.replace("_rate", ""))
     twin.set_ylabel("success rate")
     twin.set_ylim(0, 1.02)
-    fig.legend(loc="lower right", fontsize=8)
-    fig.tight_layout()
+    fig.legend(loc="lower center", ncol=4, fontsize=8)
+    fig.tight_layout(rect=(0.0, 0.07, 1.0, 1.0))  # the legend row stays clear of the axes
     fig.savefig(folder / "reward.png", dpi=120)
     written.append(folder / "reward.png")
     dagger = any(math.isfinite(v) for v in column("teacher_share"))
-    panels = (("actor_loss", "imitation loss (variance-weighted MSE)"), ("teacher_share", "teacher's share of control"))
+    panels = (("actor_loss", "imitation loss (variance-weighted MSE)"), ("teacher_share", "schedules"))
     if not dagger:
         panels = (("actor_loss", "actor loss"), ("critic_loss", "critic loss"))
     fig, axes = plt.subplots(1, 2, figsize=(8, 3.2))
@@ -78,6 +79,12 @@ def plot_run(folder: Path) -> list[Path]:
                 ax.legend(fontsize=8)
             if min(ys + held_ys, default=0.0) > 0:
                 ax.set_yscale("log")
+        if name == "teacher_share":
+            ax.lines[-1].set_label("teacher's share of control")
+            lr = column("lr")
+            if lr and math.isfinite(lr[0]) and lr[0] > 0:
+                ax.plot(steps, [v / lr[0] for v in lr], label="lr / first lr")
+            ax.legend(fontsize=8)
         ax.set_title(title)
         ax.set_xlabel("env steps")
     fig.tight_layout()
