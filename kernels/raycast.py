@@ -12,9 +12,9 @@ Three launches per frame:
    nearest first, each with the pixel rectangle it may cover: a pixel then skips most shapes with four integer
    compares and stops at the first shape that lies wholly behind its current hit.
 3. :func:`render_views` (``dim = (view_count, height * width)``) casts one primary ray per pixel centre and writes
-   the shaded colour (and optionally depth and the hit shape index). Consecutive threads walk the image in small
-   rectangular tiles rather than rows, so the 32 rays of a GPU warp stay close together and tend to meet the
-   same shapes and take the same branches.
+   the shaded colour (and optionally depth and the hit shape index). Consecutive threads walk the image tile by
+   tile (:func:`_tiled_pixel`; a tile of a whole row walks it row by row): a warp-sized tile keeps the 32 rays of a
+   GPU warp close together, so that they tend to meet the same shapes and take the same branches.
 
 Conventions: SI units (metres); the camera looks along its local ``-Z`` axis with ``+Y`` up and ``+X`` right
 (USD/OpenGL, as Newton's ``SensorCamera``); image row 0 is the top. Shape colours are sRGB in ``[0, 1]``

@@ -23,8 +23,6 @@ _RENDERED_TYPES = (
 _MAX_IMAGE_SIDE = 4096
 _DEFAULT_BACKGROUND = (0.62, 0.75, 0.88)
 _DEFAULT_BLOCK_DIM = 256
-_PIXEL_TILES = ((8, 4), (4, 8), (16, 2))
-"""Tiles of one GPU warp (32 pixels) tried in order; the first that divides the image is used."""
 
 # What SensorCamera renders with create_default_light() and its default ambient light and clear colour.
 _SENSOR_AMBIENT_SKY = (0.2, 0.2, 0.225)
@@ -65,14 +63,6 @@ def _check_pixel_tile(tile: tuple[int, int], width: int, height: int) -> None:
     tile_width, tile_height = tile
     if tile_width < 1 or tile_height < 1 or width % tile_width or height % tile_height:
         raise ValueError(f"pixel_tile {tile} must divide the {width}x{height} image (width, height)")
-
-
-def _default_pixel_tile(width: int, height: int) -> tuple[int, int]:
-    """The first of :data:`_PIXEL_TILES` that divides the image; rows otherwise."""
-    for tile_width, tile_height in _PIXEL_TILES:
-        if width % tile_width == 0 and height % tile_height == 0:
-            return tile_width, tile_height
-    return width, 1
 
 
 class RayCastCamera:
@@ -162,9 +152,10 @@ class RayCastCamera:
         self.world_count = world_count
         self.focal_px = 0.5 * self.width / math.tan(math.radians(self.fov_deg) / 2.0)
         """Focal length [px], the same horizontally and vertically."""
-        self.pixel_tile = _default_pixel_tile(self.width, self.height)
+        self.pixel_tile = (self.width, 1)
         """``(width, height)`` [px] of the tile that consecutive GPU threads walk; both must divide the image's
-        sides. ``(width, 1)`` walks row by row. A tuning knob (``benchmarks/render.py --tiles``)."""
+        sides. The default, ``(width, 1)``, walks row by row; warp-sized tiles such as ``(8, 4)`` keep a GPU warp's
+        rays closer together. A tuning knob, not yet timed on a GPU (``benchmarks/render.py --tiles``)."""
         self.block_dim = _DEFAULT_BLOCK_DIM
         """Threads per GPU block of the per-pixel launch. A tuning knob (``benchmarks/render.py --block-dims``)."""
 

@@ -260,9 +260,9 @@ def test_every_pixel_tile_walks_to_the_same_image(rng: np.random.Generator):
     model, state = _random_scene(rng, world_count=2, objects=6)
     poses = _random_poses(rng, 2)
     camera = RayCastCamera(model, width, height, shadows=True)
-    assert camera.pixel_tile == (8, 4)
+    assert camera.pixel_tile == (width, 1)
     images = []
-    for tile in ((8, 4), (width, 1), (4, 5), (1, height), (width, height)):
+    for tile in ((width, 1), (8, 4), (4, 5), (1, height), (width, height)):
         camera.pixel_tile = tile
         rgb = wp.array(rng.integers(0, 256, (2, 3, height, width), dtype=np.uint8), dtype=wp.uint8, device=DEVICE)
         ids = wp.array(rng.integers(-9, 9, (2, height, width), dtype=np.int32), dtype=wp.int32, device=DEVICE)
@@ -274,7 +274,6 @@ def test_every_pixel_tile_walks_to_the_same_image(rng: np.random.Generator):
     camera.pixel_tile = (5, 4)
     with pytest.raises(ValueError, match="pixel_tile"):
         camera.render(state.body_q, poses, rgb)
-    assert RayCastCamera(model, 30, 18).pixel_tile == (30, 1)  # no warp-sized tile divides 30x18: rows
 
 
 def test_renders_in_place_into_torch_tensor(rng: np.random.Generator):
