@@ -22,7 +22,10 @@ _RENDERED_TYPES = (
 )
 _MAX_IMAGE_SIDE = 4096
 _DEFAULT_BACKGROUND = (0.62, 0.75, 0.88)
-_DEFAULT_BLOCK_DIM = 256
+_DEFAULT_BLOCK_DIM = 128
+_DEFAULT_PIXEL_TILE = (4, 8)
+"""One GPU warp's 32 pixels as 4 wide x 8 high: with blocks of 128 threads, 6 % faster than rows in blocks of 256 on
+an H100 (``benchmarks/RESULTS.md``)."""
 
 # What SensorCamera renders with create_default_light() and its default ambient light and clear colour.
 _SENSOR_AMBIENT_SKY = (0.2, 0.2, 0.225)
@@ -63,6 +66,14 @@ def _check_pixel_tile(tile: tuple[int, int], width: int, height: int) -> None:
     tile_width, tile_height = tile
     if tile_width < 1 or tile_height < 1 or width % tile_width or height % tile_height:
         raise ValueError(f"pixel_tile {tile} must divide the {width}x{height} image (width, height)")
+
+
+def _default_pixel_tile(width: int, height: int) -> tuple[int, int]:
+    """:data:`_DEFAULT_PIXEL_TILE` if it divides the image, else rows."""
+    tile_width, tile_height = _DEFAULT_PIXEL_TILE
+    if width % tile_width == 0 and height % tile_height == 0:
+        return tile_width, tile_height
+    return width, 1
 
 
 class RayCastCamera:
@@ -152,10 +163,10 @@ class RayCastCamera:
         self.world_count = world_count
         self.focal_px = 0.5 * self.width / math.tan(math.radians(self.fov_deg) / 2.0)
         """Focal length [px], the same horizontally and vertically."""
-        self.pixel_tile = (self.width, 1)
+        self.pixel_tile = _default_pixel_tile(self.width, self.height)
         """``(width, height)`` [px] of the tile that consecutive GPU threads walk; both must divide the image's
-        sides. The default, ``(width, 1)``, walks row by row; warp-sized tiles such as ``(8, 4)`` keep a GPU warp's
-        rays closer together. A tuning knob, not yet timed on a GPU (``benchmarks/render.py --tiles``)."""
+        sides. ``(4, 8)`` where it divides the image, else ``(width, 1)``, row by row. A tuning knob
+        (``benchmarks/render.py --tiles``)."""
         self.block_dim = _DEFAULT_BLOCK_DIM
         """Threads per GPU block of the per-pixel launch. A tuning knob (``benchmarks/render.py --block-dims``)."""
 

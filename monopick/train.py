@@ -73,6 +73,13 @@ PRESETS: dict[str, dict[str, Any]] = {
         "ppo": {"obs_mode": "pixels", "network": "paper"},
         "iterations": 2000,
     },
+    "gpu-fast": {
+        "doc": "the pixel policy on 4096 GPU envs, 64x64, made cheap to update: fast network (strided convs, shared "
+        "encoder), 2 mini-epochs; 173k env-steps/s on an H100 against 23k for gpu",
+        "env": {"num_envs": 4096, "image_size": 64, "validate_actions": False},
+        "ppo": {"obs_mode": "pixels", "network": "fast", "horizon": 32, "mini_epochs": 2},
+        "iterations": 2000,
+    },
     "gpu-state": {
         "doc": "the privileged MLP baseline on 4096 GPU envs",
         "env": {"num_envs": 4096, "image_size": 8, "validate_actions": False},

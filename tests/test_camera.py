@@ -256,13 +256,13 @@ def test_every_output_pixel_is_written(rng: np.random.Generator):
 
 
 def test_every_pixel_tile_walks_to_the_same_image(rng: np.random.Generator):
-    width, height = 24, 20
+    width, height = 24, 16
     model, state = _random_scene(rng, world_count=2, objects=6)
     poses = _random_poses(rng, 2)
     camera = RayCastCamera(model, width, height, shadows=True)
-    assert camera.pixel_tile == (width, 1)
+    assert camera.pixel_tile == (4, 8)
     images = []
-    for tile in ((width, 1), (8, 4), (4, 5), (1, height), (width, height)):
+    for tile in ((4, 8), (width, 1), (8, 4), (3, 2), (1, height), (width, height)):
         camera.pixel_tile = tile
         rgb = wp.array(rng.integers(0, 256, (2, 3, height, width), dtype=np.uint8), dtype=wp.uint8, device=DEVICE)
         ids = wp.array(rng.integers(-9, 9, (2, height, width), dtype=np.int32), dtype=wp.int32, device=DEVICE)
@@ -274,6 +274,7 @@ def test_every_pixel_tile_walks_to_the_same_image(rng: np.random.Generator):
     camera.pixel_tile = (5, 4)
     with pytest.raises(ValueError, match="pixel_tile"):
         camera.render(state.body_q, poses, rgb)
+    assert RayCastCamera(model, 30, 18).pixel_tile == (30, 1)  # 4x8 does not divide 30x18: rows
 
 
 def test_renders_in_place_into_torch_tensor(rng: np.random.Generator):

@@ -5,7 +5,7 @@ import csv
 import pytest
 import torch
 
-from monopick.train import CSV_COLUMNS, load_checkpoint, main, train
+from monopick.train import CSV_COLUMNS, PRESETS, _configs, load_checkpoint, main, parse_args, train
 
 SMOKE = ["--preset", "cpu-smoke", "--quiet", "--num-envs", "2", "--image-size", "32"]
 
@@ -29,6 +29,15 @@ def test_resume_continues_exactly_like_an_uninterrupted_run(tmp_path):
     assert all(torch.equal(pa[k], pb[k]) for k in pa)
     assert (resumed / "reward.png").stat().st_size > 0 and (resumed / "losses.png").stat().st_size > 0
     assert (resumed / "policy.pt").is_file()
+
+
+@pytest.mark.parametrize("name", sorted(PRESETS))
+def test_every_preset_gives_valid_configs_with_its_settings(name):
+    env_cfg, ppo_cfg, iterations = _configs(parse_args(["--preset", name]))
+    preset = PRESETS[name]
+    assert iterations == preset["iterations"]
+    assert {k: getattr(ppo_cfg, k) for k in preset["ppo"]} == preset["ppo"]
+    assert {k: getattr(env_cfg, k) for k in preset["env"]} == preset["env"]
 
 
 @pytest.mark.parametrize(
