@@ -229,7 +229,9 @@ def main() -> None:
         nargs="+",
         help="pixel tiles WxH of ours to time, those that divide the image (default: the camera's own)",
     )
-    parser.add_argument("--block-dims", type=int, nargs="+", help="GPU block sizes of ours to time (default: 256)")
+    parser.add_argument(
+        "--block-dims", type=int, nargs="+", help="GPU block sizes of ours to time (default: the camera's own)"
+    )
     parser.add_argument(
         "--fast-math", action="store_true", help="compile our kernels with CUDA fast math (approximate div and sqrt)"
     )
