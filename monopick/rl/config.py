@@ -136,7 +136,7 @@ class PPOConfig:
     loss on scenes the actor was never trained on) and, when > 0, the success rates count only them"""
     teacher_lr_decay: int = 0
     """DAgger: the lr falls linearly from lr to teacher_lr_final * lr over this many iterations, then stays there
-    (0 = constant lr); late, small steps keep the final weights close to the run's average instead of its last swing"""
+    (0 = constant lr)"""
     teacher_lr_final: float = 0.1
     """DAgger: the lr at the end of teacher_lr_decay, as a fraction of lr, in (0, 1]"""
 
