@@ -23,7 +23,7 @@ from newton.sensors import SensorCamera
 
 from benchmarks.common import median_seconds
 from kernels import raycast
-from monopick.camera import RayCastCamera, look_at
+from monopick.camera import RayCastCamera, look_at, tile_divides
 
 
 def standin_scene(
@@ -127,7 +127,7 @@ def bench(args: argparse.Namespace, num_envs: int, size: int, device: wp.context
     # them, else the first.
     default = (camera.pixel_tile, camera.block_dim)
     tunings = []
-    tiles = [t for t in args.tiles or [camera.pixel_tile] if size % t[0] == 0 and size % t[1] == 0]
+    tiles = [t for t in args.tiles or [camera.pixel_tile] if tile_divides(t, size, size)]
     if not tiles:
         raise SystemExit(f"none of the tiles {args.tiles} divides {size}x{size}")
     for tile in tiles:

@@ -62,18 +62,21 @@ def look_at(eye: Sequence[float], target: Sequence[float]) -> wp.transform:
     return wp.transform(wp.vec3(*eye), wp.quat_from_matrix(wp.mat33(*rot.ravel())))
 
 
-def _check_pixel_tile(tile: tuple[int, int], width: int, height: int) -> None:
+def tile_divides(tile: tuple[int, int], width: int, height: int) -> bool:
+    """Whether a ``(tile_width, tile_height)`` pixel tile [px] can walk a ``width x height`` image: both sides
+    positive and dividing the image's."""
     tile_width, tile_height = tile
-    if tile_width < 1 or tile_height < 1 or width % tile_width or height % tile_height:
+    return tile_width >= 1 and tile_height >= 1 and width % tile_width == 0 and height % tile_height == 0
+
+
+def _check_pixel_tile(tile: tuple[int, int], width: int, height: int) -> None:
+    if not tile_divides(tile, width, height):
         raise ValueError(f"pixel_tile {tile} must divide the {width}x{height} image (width, height)")
 
 
 def _default_pixel_tile(width: int, height: int) -> tuple[int, int]:
     """:data:`_DEFAULT_PIXEL_TILE` if it divides the image, else rows."""
-    tile_width, tile_height = _DEFAULT_PIXEL_TILE
-    if width % tile_width == 0 and height % tile_height == 0:
-        return tile_width, tile_height
-    return width, 1
+    return _DEFAULT_PIXEL_TILE if tile_divides(_DEFAULT_PIXEL_TILE, width, height) else (width, 1)
 
 
 class RayCastCamera:

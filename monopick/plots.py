@@ -65,13 +65,16 @@ def plot_run(folder: Path) -> list[Path]:
     fig.savefig(folder / "reward.png", dpi=120)
     written.append(folder / "reward.png")
     dagger = any(math.isfinite(v) for v in column("teacher_share"))
-    panels = (("actor_loss", "imitation loss (variance-weighted MSE)"), ("teacher_share", "schedules"))
+    panels = (
+        ("actor_loss", "imitation loss (variance-weighted MSE)", "dataset"),
+        ("teacher_share", "schedules", "teacher's share of control"),
+    )
     if not dagger:
-        panels = (("actor_loss", "actor loss"), ("critic_loss", "critic loss"))
+        panels = (("actor_loss", "actor loss", "dataset"), ("critic_loss", "critic loss", "dataset"))
     fig, axes = plt.subplots(1, 2, figsize=(8, 3.2))
-    for ax, (name, title) in zip(axes, panels, strict=True):
+    for ax, (name, title, label) in zip(axes, panels, strict=True):
         xs, ys = _smoothed(steps, column(name), window)
-        ax.plot(xs, ys, label="dataset")
+        ax.plot(xs, ys, label=label)
         if name == "actor_loss" and dagger:
             held_xs, held_ys = _smoothed(steps, column("val_loss"), window)
             if held_ys:
@@ -80,7 +83,6 @@ def plot_run(folder: Path) -> list[Path]:
             if min(ys + held_ys, default=0.0) > 0:
                 ax.set_yscale("log")
         if name == "teacher_share":
-            ax.lines[-1].set_label("teacher's share of control")
             lr = column("lr")
             if lr and math.isfinite(lr[0]) and lr[0] > 0:
                 ax.plot(steps, [v / lr[0] for v in lr], label="lr / first lr")

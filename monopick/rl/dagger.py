@@ -131,14 +131,14 @@ class DaggerRunner:
             self.stats.update(reward[c], terminated[c].bool(), truncated[c].bool(), counted_info)
         self.obs = obs
 
-    def _update(self) -> tuple[torch.Tensor, torch.Tensor]:
-        """The regression; returns its mean loss and the per-action weights (A,) it divided the errors by."""
+    def _update(self, lr: float) -> tuple[torch.Tensor, torch.Tensor]:
+        """The regression at ``lr``; returns its mean loss and the per-action weights (A,) it divided the errors by."""
         ppo, cfg, model = self.ppo, self.ppo.cfg, self.ppo.model
         filled = min(self.stored, self.labels.shape[0])
         newest = torch.arange(self.stored - self.batch_size, self.stored, device=ppo.device) % self.labels.shape[0]
         model.update_normalizers({k: buf[newest] for k, buf in self.buffer.items() if k != "rgb"})
         minibatch = self.batch_size // cfg.num_minibatches
-        ppo.set_lr(self.lr)
+        ppo.set_lr(lr)
         weights = 1.0 / (self.labels[:filled].var(0) + 1e-4)
         losses = []
         for _ in range(cfg.mini_epochs * cfg.num_minibatches):
@@ -170,7 +170,7 @@ class DaggerRunner:
         if self.ppo.device.type == "cuda":
             torch.cuda.synchronize(self.ppo.device)
         t1 = time.perf_counter()
-        loss, weights = self._update()
+        loss, weights = self._update(lr)
         holdout_steps = self.ppo.cfg.horizon * self.held
         val_loss = (self.holdout_square_error * weights).sum() / max(holdout_steps * self.ppo.action_dim, 1)
         self.holdout_square_error.zero_()
