@@ -113,6 +113,19 @@ def time_frames(frame: Callable[[], None], device: wp.context.Device, repeats: i
     return median_seconds(frame, device, steps=batch, warmup=0, repeats=repeats) / batch
 
 
+def kernel_times(frame: Callable[[], None], frames: int = 20) -> dict[str, float]:
+    """Mean GPU time per frame of each kernel ``frame`` launches [ms] (CUDA activity timing; CUDA devices only)."""
+    frame()
+    wp.timing_begin(cuda_filter=wp.TIMING_KERNEL)
+    for _ in range(frames):
+        frame()
+    totals: dict[str, float] = {}
+    for result in wp.timing_end():
+        name = result.name.removeprefix("forward kernel ")
+        totals[name] = totals.get(name, 0.0) + result.elapsed / frames
+    return totals
+
+
 def bench(args: argparse.Namespace, num_envs: int, size: int, device: wp.context.Device) -> dict:
     build = monopick_scene if args.scene == "monopick" else standin_scene
     model, state, eyes, targets = build(num_envs, device)
@@ -144,6 +157,9 @@ def bench(args: argparse.Namespace, num_envs: int, size: int, device: wp.context
     row["ours_bytes_per_s"] = rgb.capacity / seconds
     if len(tunings) > 1:
         row["tunings"] = tunings
+    camera.pixel_tile, camera.block_dim = default
+    if args.kernel_times:
+        row["ours_kernel_ms"] = kernel_times(lambda: camera.render(state.body_q, poses, rgb))
 
     if not args.no_newton:
         sensor = SensorCamera(model)
@@ -167,6 +183,8 @@ def bench(args: argparse.Namespace, num_envs: int, size: int, device: wp.context
         row["newton_images_per_s"] = num_envs / frame_s
         row["newton_bytes_per_s"] = color.capacity / frame_s
         row["speedup"] = frame_s / seconds
+        if args.kernel_times:
+            row["newton_kernel_ms"] = kernel_times(refit_and_render)
     return row
 
 
@@ -201,6 +219,13 @@ def markdown(rows: list[dict]) -> str:
                 f"| {r['device']} | {r['num_envs']} | {r['size']} | {t['tile']}{mark} | {t['block_dim']} | "
                 f"{t['ms']:.3f} | {r['num_envs'] / (1e-3 * t['ms']):,.0f} |"
             )
+    profiled = [r for r in rows if "ours_kernel_ms" in r]
+    if profiled:
+        lines += ["", "| device | N | size | renderer | kernel | GPU ms per frame |", "|---|---:|---:|---|---|---:|"]
+        for r in profiled:
+            for who in ("ours", "newton"):
+                for name, ms in r.get(f"{who}_kernel_ms", {}).items():
+                    lines.append(f"| {r['device']} | {r['num_envs']} | {r['size']} | {who} | {name} | {ms:.4f} |")
     return "\n".join(lines)
 
 
@@ -235,6 +260,11 @@ def main() -> None:
     parser.add_argument(
         "--fast-math", action="store_true", help="compile our kernels with CUDA fast math (approximate div and sqrt)"
     )
+    parser.add_argument(
+        "--kernel-times",
+        action="store_true",
+        help="also report each kernel's GPU time per frame, ours and Newton's (CUDA devices only)",
+    )
     parser.add_argument("--device", default=None, help="warp device; default cuda:0 if present, else cpu")
     args = parser.parse_args()
 
@@ -242,6 +272,8 @@ def main() -> None:
     if args.fast_math:
         wp.set_module_options({"fast_math": True}, module=raycast)
     device = wp.get_device(args.device or ("cuda:0" if wp.get_cuda_device_count() > 0 else "cpu"))
+    if args.kernel_times and not device.is_cuda:
+        raise SystemExit(f"--kernel-times needs a CUDA device (CUDA activity timing); got {device}")
     rows = []
     for size in args.sizes:
         for num_envs in args.num_envs:
