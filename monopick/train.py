@@ -361,7 +361,8 @@ def train(argv: list[str] | None = None) -> Path:
         env = FrameStack(env, ppo_cfg.frame_stack, ppo_cfg.frame_stride)
     ppo = PPO.from_env(ppo_cfg, env)
     ppo.sample_generator.manual_seed(ppo_cfg.seed * 2 + 1 + 7919 * rank)  # each rank explores differently
-    runner = DaggerRunner(env, ppo, ScriptedExpert(env)) if ppo_cfg.teacher == "expert" else Runner(env, ppo)
+    expert = ScriptedExpert(env) if ppo_cfg.teacher == "expert" or ppo_cfg.expert_starts > 0 else None
+    runner = DaggerRunner(env, ppo, expert) if ppo_cfg.teacher == "expert" else Runner(env, ppo, expert)
     start_iteration, wall_offset = 0, 0.0
     initialised_from = resumed.get("init_policy") if resumed is not None else None
     if args.init_policy:
@@ -370,6 +371,8 @@ def train(argv: list[str] | None = None) -> Path:
         ppo.load_state_dict(resumed["ppo"])
         if isinstance(runner, DaggerRunner):
             runner.load_state_dict(resumed["dagger"])
+        else:
+            runner.load_state_dict(resumed.get("runner", {}))
         runner.obs = env.load_state_dict(resumed["env_state"])
         runner.env_steps = resumed["env_steps"]
         start_iteration, wall_offset = resumed["iteration"], resumed["wall_s"]
@@ -389,6 +392,7 @@ def train(argv: list[str] | None = None) -> Path:
                 "ppo": ppo.state_dict(),
                 "env_state": env.state_dict(),
                 "dagger": runner.state_dict() if isinstance(runner, DaggerRunner) else None,
+                "runner": runner.state_dict() if not isinstance(runner, DaggerRunner) else None,
                 "init_policy": initialised_from,
             },
             checkpoint_path,

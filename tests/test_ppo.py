@@ -496,3 +496,134 @@ def test_random_shift_crops_a_replicate_padded_image_per_sample(rng):
         dy, dx = int(offsets[0, b]), int(offsets[1, b])
         assert torch.equal(shifted[b], padded[b, :, dy : dy + 9, dx : dx + 11].to(torch.uint8)), b
     assert not torch.equal(shifted, images)  # 25 offsets per image: identity for all 6 would be a bug
+
+
+# ------------------------------------------------------------ expert starts
+def test_weighted_losses_and_moments_match_reference_over_the_kept_entries(rng) -> None:
+    ratio, adv = rng.uniform(0.6, 1.4, 64), rng.normal(size=64)
+    v, old_v, ret = rng.normal(size=64), rng.normal(size=64), rng.normal(size=64)
+    keep = rng.random(64) < 0.6
+    w = t32(keep.astype(np.float64))
+    kept = [t32(x[keep]) for x in (ratio, adv, v, old_v, ret)]
+    for full, part in (
+        (surrogate_loss(t32(ratio), t32(adv), 0.2, w), surrogate_loss(kept[0], kept[1], 0.2)),
+        (value_loss(t32(v), t32(old_v), t32(ret), 0.2, True, w), value_loss(*kept[2:], 0.2)),
+    ):
+        assert float(full) == pytest.approx(float(part), rel=1e-5, abs=1e-6)
+    from monopick.rl.distributed import global_mean_std
+
+    mean, std = global_mean_std(t32(adv), w)
+    assert float(mean) == pytest.approx(adv[keep].mean(), abs=1e-6)
+    assert float(std) == pytest.approx(adv[keep].std(ddof=1), rel=1e-5)
+
+
+def test_update_ignores_the_transitions_of_weight_zero() -> None:
+    """Garbage in the expert-driven transitions (weight 0) must not change the update at all."""
+    cfg = PPOConfig(obs_mode="state", horizon=8, num_minibatches=2, mini_epochs=2, seed=3)
+    env = PointReachEnv(4, max_steps=6, seed=2)
+    storage = _fill(PPO.from_env(cfg, env), env)
+    gen = torch.Generator().manual_seed(0)
+    skipped = torch.rand(storage.weights.shape, generator=gen) < 0.4
+    storage.weights.copy_((~skipped).float())
+    results = []
+    for garbage in (0.0, 1.0e3):
+        s = _roundtrip_storage(storage)
+        for x in (s.actions, s.log_probs, s.advantages, s.returns, s.values):
+            x[skipped] += garbage
+        ppo = PPO.from_env(cfg, env)
+        ppo.value_normalizer = None  # its running stats read every return, by design
+        ppo.update(s)
+        results.append(_params(ppo))
+    for a, b in zip(*results, strict=True):
+        assert torch.equal(a, b)
+
+
+def _roundtrip_storage(storage):  # noqa: ANN001, ANN202
+    import copy
+
+    return copy.deepcopy(storage)
+
+
+class _ConstantExpert:
+    def __init__(self, value: float) -> None:
+        self.value = value
+        self.calls = 0
+
+    def __call__(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
+        self.calls += 1
+        return torch.full((obs["state"].shape[0], 7), self.value)
+
+
+def test_expert_starts_draw_share_and_lengths_and_count_down() -> None:
+    from monopick.rl.starts import ExpertStarts
+
+    n = 20000
+    starts = ExpertStarts(_ConstantExpert(0.5), n, share=0.3, max_steps=5, seed=1, device="cpu")
+    starts.begin(torch.ones(n, dtype=torch.bool))
+    assert abs(starts.aided.float().mean().item() - 0.3) < 0.02
+    assert torch.equal(starts.aided, starts.steps_left > 0)
+    lengths = starts.steps_left[starts.aided]
+    assert lengths.min() == 1 and lengths.max() == 5
+    assert torch.bincount(lengths, minlength=6)[1:].float().div(len(lengths)).sub(0.2).abs().max() < 0.02
+
+    policy = torch.full((n, 7), -0.25)
+    actions, weights = starts.choose({"state": torch.zeros(n, 3)}, policy)
+    driving = starts.steps_left > 0
+    assert torch.all(actions[driving] == 0.5) and torch.all(actions[~driving] == -0.25)
+    assert torch.equal(weights, (~driving).float())
+
+    before, aided = starts.steps_left.clone(), starts.aided.clone()
+    done = torch.zeros(n, dtype=torch.bool)
+    done[:100] = True
+    state = _roundtrip(starts.state_dict())
+    starts.advance(done)
+    assert torch.equal(starts.steps_left[100:], (before[100:] - 1).clamp_min(0))
+    assert torch.equal(starts.aided[100:], aided[100:])
+    again = ExpertStarts(_ConstantExpert(0.5), n, share=0.3, max_steps=5, seed=7, device="cpu")
+    again.load_state_dict(torch.load(state, weights_only=False))
+    again.advance(done)  # the same draws from the checkpoint, whatever the seed
+    assert torch.equal(again.steps_left, starts.steps_left) and torch.equal(again.aided, starts.aided)
+
+
+def test_runner_with_expert_starts_drives_weights_and_counts_only_unaided_episodes() -> None:
+    cfg = PPOConfig(obs_mode="state", horizon=10, num_minibatches=2, mini_epochs=1, seed=2, expert_starts=0.5,
+                    expert_start_steps=4)  # fmt: skip
+    env = PointReachEnv(16, max_steps=6, seed=1, record=True)
+    with pytest.raises(ConfigError, match="needs an expert"):
+        Runner(env, PPO.from_env(cfg, env))
+    expert = _ConstantExpert(0.75)
+    runner = Runner(env, PPO.from_env(cfg, env), expert)
+    runner.reset()
+    assert runner.starts is not None
+    drove = [runner.starts.steps_left > 0]
+    original_step = env.step
+
+    def step(actions):  # noqa: ANN001, ANN202
+        sent = actions.clone()
+        assert torch.all(sent[drove[-1]] == 0.75)
+        out = original_step(actions)
+        # advance() has not run yet: the expert drives the next step where it had > 1 step left, unless the
+        # episode ended (then a fresh draw decides)
+        drove.append((runner.starts.steps_left > 1) & ~(out[2] | out[3]))
+        return out
+
+    env.step = step
+    runner.obs = collect_rollout(env, runner.ppo, runner.storage, runner.obs, runner.stats, runner.starts)
+    weights = runner.storage.weights
+    assert 0 < weights.mean() < 1 and expert.calls == cfg.horizon
+    assert torch.equal(weights[0], (~drove[0]).float())
+
+    stats = EpisodeStats(2)
+    done = torch.tensor([True, True])
+    stats.update(torch.tensor([1.0, 5.0]), done, torch.tensor([False, False]), None, torch.tensor([True, False]))
+    out = stats.pop()
+    assert out["episodes"] == 1 and out["episode_return"] == 1.0 and out["reward_mean"] == 1.0
+
+
+def test_expert_starts_config_is_validated() -> None:
+    with pytest.raises(ConfigError, match="expert_starts"):
+        PPOConfig(expert_starts=1.0)
+    with pytest.raises(ConfigError, match="DAgger"):
+        PPOConfig(expert_starts=0.5, teacher="expert")
+    with pytest.raises(ConfigError, match="expert_start_steps"):
+        PPOConfig(expert_start_steps=0)

@@ -15,9 +15,12 @@ def rows(folder):
         return list(csv.DictReader(f))
 
 
-def test_resume_continues_exactly_like_an_uninterrupted_run(tmp_path):
-    straight = train([*SMOKE, "--iterations", "4", "--out", str(tmp_path / "a")])
-    train([*SMOKE, "--iterations", "2", "--out", str(tmp_path / "b")])
+@pytest.mark.parametrize(
+    "extra", [[], ["--ppo-expert-starts", "0.5", "--ppo-expert-start-steps", "30", "--ppo-horizon", "40"]]
+)
+def test_resume_continues_exactly_like_an_uninterrupted_run(tmp_path, extra):
+    straight = train([*SMOKE, *extra, "--iterations", "4", "--out", str(tmp_path / "a")])
+    train([*SMOKE, *extra, "--iterations", "2", "--out", str(tmp_path / "b")])
     resumed = train([*SMOKE, "--iterations", "4", "--out", str(tmp_path / "b"), "--resume"])
     a, b = rows(straight), rows(resumed)
     assert [r["iteration"] for r in b] == ["1", "2", "3", "4"] and list(a[0]) == list(CSV_COLUMNS)

@@ -119,6 +119,14 @@ class PPOConfig:
     normalize_advantage: bool = True
     """normalise advantages to zero mean, unit std within each minibatch"""
 
+    # -------------------------------------------------------- expert starts (PPO)
+    expert_starts: float = 0.0
+    """PPO: this share of the episodes begins with the scripted expert driving for a random number of steps (a
+    start-state curriculum, monopick.rl.starts); those steps are not trained on, and the success rates count only
+    the other episodes. In [0, 1)"""
+    expert_start_steps: int = 60
+    """PPO: the longest expert start [policy steps]; each one draws its length uniformly from 1 to this"""
+
     # -------------------------------------------------------- teacher (DAgger)
     teacher: Literal["none", "expert"] = "none"
     """'expert': train the actor by DAgger on the scripted expert instead of PPO; it regresses the expert's action
@@ -154,8 +162,11 @@ class PPOConfig:
             "frame_stack",
             "frame_stride",
             "teacher_iterations",
+            "expert_start_steps",
         )
-        for name in ("teacher_floor", "teacher_holdout"):
+        if self.expert_starts > 0 and self.teacher != "none":
+            raise ConfigError("expert_starts is a PPO curriculum: it cannot be combined with teacher='expert' (DAgger)")
+        for name in ("teacher_floor", "teacher_holdout", "expert_starts"):
             if not 0.0 <= getattr(self, name) < 1.0:
                 raise ConfigError(f"{name} must be in [0, 1), got {getattr(self, name)}")
         if self.augment_shift < 0:

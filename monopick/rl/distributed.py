@@ -84,15 +84,18 @@ def average_gradients(parameters: list[nn.Parameter]) -> None:
         offset += g.numel()
 
 
-def global_mean_std(x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """Mean and (unbiased) std of ``x`` as if all ranks' ``x`` were concatenated."""
-    if not active():
-        return x.mean(), x.std()
-    moments = torch.stack((x.sum(), x.square().sum(), torch.tensor(float(x.numel()), device=x.device, dtype=x.dtype)))
-    moments = all_reduce_sum_(moments.to(torch.float64))
+def global_mean_std(x: torch.Tensor, weights: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    """Mean and (unbiased) std of ``x`` as if all ranks' ``x`` were concatenated; with ``weights`` (same shape,
+    in {0, 1}) only the entries of weight 1 count."""
+    # One pass over float64 moments: a single all-reduce, without float32 cancellation.
+    x64 = x.to(torch.float64)
+    w64 = torch.ones_like(x64) if weights is None else weights.to(torch.float64)
+    moments = torch.stack(((w64 * x64).sum(), (w64 * x64.square()).sum(), w64.sum()))
+    if active():
+        moments = all_reduce_sum_(moments)
     total, total_sq, n = moments.unbind()
-    mean = total / n
-    var = (total_sq - n * mean * mean) / (n - 1)
+    mean = total / n.clamp_min(1.0)
+    var = (total_sq - n * mean * mean) / (n - 1.0).clamp_min(1.0)
     return mean.to(x.dtype), var.clamp_min(0.0).sqrt().to(x.dtype)
 
 

@@ -17,7 +17,8 @@ value of the *pre-step* observation: ``r_t += gamma * V(o_t) * (truncated & ~ter
 Actions are sampled unclipped from ``N(mu, exp(log_std))``; log-probs refer to the raw
 sample and the env receives ``clamp(actions, -1, 1)`` (runner.py).
 
-Loss of one minibatch (B transitions; advantages normalised per minibatch)::
+Loss of one minibatch (B transitions; advantages normalised per minibatch; means over the transitions of
+weight 1 only, see ``RolloutStorage.add``)::
 
     ratio       = exp(log pi(a|o) - log pi_old(a|o))
     actor_loss  = -mean(min(ratio * A, clamp(ratio, 1 - clip, 1 + clip) * A))
@@ -92,22 +93,36 @@ def gaussian_kl(mu_old: torch.Tensor, sigma_old: torch.Tensor, mu: torch.Tensor,
     ).sum(-1)
 
 
-def surrogate_loss(ratio: torch.Tensor, advantages: torch.Tensor, clip: float) -> torch.Tensor:
-    """Clipped PPO surrogate (to minimise): ratio, advantages (B,) -> scalar."""
+def _mean(x: torch.Tensor, weights: torch.Tensor | None) -> torch.Tensor:
+    """Mean of ``x`` (B,), or its mean over the entries of weight 1 (weights in {0, 1}, same shape)."""
+    return x.mean() if weights is None else (x * weights).sum() / weights.sum().clamp_min(1.0)
+
+
+def surrogate_loss(
+    ratio: torch.Tensor, advantages: torch.Tensor, clip: float, weights: torch.Tensor | None = None
+) -> torch.Tensor:
+    """Clipped PPO surrogate (to minimise): ratio, advantages (B,) -> scalar; ``weights`` (B,) in {0, 1} keeps
+    only the transitions of weight 1."""
     unclipped = ratio * advantages
     clipped = ratio.clamp(1.0 - clip, 1.0 + clip) * advantages
-    return -torch.minimum(unclipped, clipped).mean()
+    return -_mean(torch.minimum(unclipped, clipped), weights)
 
 
 def value_loss(
-    values: torch.Tensor, old_values: torch.Tensor, returns: torch.Tensor, clip: float, clip_value: bool = True
+    values: torch.Tensor,
+    old_values: torch.Tensor,
+    returns: torch.Tensor,
+    clip: float,
+    clip_value: bool = True,
+    weights: torch.Tensor | None = None,
 ) -> torch.Tensor:
-    """0.5 * mean squared error, pessimistically clipped around ``old_values``: (B,) -> scalar."""
+    """0.5 * mean squared error, pessimistically clipped around ``old_values``: (B,) -> scalar; ``weights`` as in
+    :func:`surrogate_loss`."""
     err = (values - returns).square()
     if clip_value:
         clipped = old_values + (values - old_values).clamp(-clip, clip)
         err = torch.maximum(err, (clipped - returns).square())
-    return 0.5 * err.mean()
+    return 0.5 * _mean(err, weights)
 
 
 def bounds_loss(mu: torch.Tensor, bound: float = 1.1) -> torch.Tensor:
@@ -301,14 +316,14 @@ class PPO:
         ratio = torch.exp(gaussian_log_prob(mb.actions, mu, log_std) - mb.log_probs)
         adv = mb.advantages
         if cfg.normalize_advantage:
-            adv_mean, adv_std = distributed.global_mean_std(adv)
+            adv_mean, adv_std = distributed.global_mean_std(adv, mb.weights)
             adv = (adv - adv_mean) / (adv_std + 1e-8)
-        a_loss = surrogate_loss(ratio, adv, cfg.clip)
+        a_loss = surrogate_loss(ratio, adv, cfg.clip, mb.weights)
         old_v, ret = mb.values, mb.returns
         if self.value_normalizer is not None:
             old_v = self.value_normalizer.normalize(old_v)
             ret = self.value_normalizer.normalize(ret)
-        c_loss = value_loss(v, old_v, ret, cfg.clip, cfg.clip_value)
+        c_loss = value_loss(v, old_v, ret, cfg.clip, cfg.clip_value, mb.weights)
         entropy = gaussian_entropy(log_std)
         b_loss = bounds_loss(mu, cfg.soft_bound)
         loss = a_loss + cfg.value_coef * c_loss - cfg.entropy_coef * entropy + cfg.bounds_loss_coef * b_loss

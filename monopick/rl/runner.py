@@ -4,8 +4,9 @@
 envs and computes GAE; per step::
 
     out = ppo.act(obs)                                   # raw actions, log-prob, V(o_t), mu, sigma
-    storage.add(obs, ...)                                # before step: env buffers may be reused
-    obs, r, term, trunc, info = env.step(out.actions.clamp(-1, 1))
+    a, w = out.actions.clamp(-1, 1), 1                   # with expert starts: the expert's action, w = 0
+    storage.add(obs, ..., w)                             # before step: env buffers may be reused
+    obs, r, term, trunc, info = env.step(a)
     r = r + gamma * V(o_t) * (trunc & ~term)             # time-out bootstrap (cfg.value_bootstrap)
     storage.add_outcome(r, term | trunc)
 
@@ -23,7 +24,9 @@ from typing import Any
 
 import torch
 
+from .config import ConfigError
 from .ppo import PPO
+from .starts import ExpertStarts, Teacher
 from .storage import RolloutStorage, bootstrap_timeouts
 
 __all__ = ["collect_rollout", "EpisodeStats", "Runner"]
@@ -55,33 +58,38 @@ class EpisodeStats:
         terminated: torch.Tensor,
         truncated: torch.Tensor,
         info: Mapping[str, torch.Tensor] | None = None,
+        counted: torch.Tensor | None = None,
     ) -> None:
         """Account one step: reward float (N,), terminated / truncated bool (N,); ``info`` entries named in
-        :attr:`FLAGS` / :attr:`TERMS`, where present, feed the rates and term means."""
+        :attr:`FLAGS` / :attr:`TERMS`, where present, feed the rates and term means. ``counted`` bool (N,): only
+        these envs' steps and finished episodes enter the means (all when omitted)."""
+        ended = terminated | truncated
+        if counted is not None:
+            terminated, truncated = terminated & counted, truncated & counted
+        weight = torch.ones_like(reward, dtype=torch.float64) if counted is None else counted.to(torch.float64)
         done_now = (terminated | truncated).to(torch.float64)
         for name in self.FLAGS:
             if info is not None and name in info:
                 self._extra[name] += (info[name].to(torch.float64) * done_now).sum()
         for name in self.TERMS:
             if info is not None and name in info:
-                self._extra[name] += info[name].to(torch.float64).sum()
+                self._extra[name] += (info[name].to(torch.float64) * weight).sum()
         r = reward.to(torch.float64)
         self.episode_return += r
         self.episode_length += 1.0
-        done = terminated | truncated
-        d = done.to(torch.float64)
+        d = done_now
         self._sums += torch.stack(
             [
                 d.sum(),
                 (self.episode_return * d).sum(),
                 (self.episode_length * d).sum(),
                 terminated.to(torch.float64).sum(),
-                r.sum(),
-                torch.full((), float(r.numel()), dtype=torch.float64, device=self.device),
+                (r * weight).sum(),
+                weight.sum(),
             ]
         )
-        self.episode_return.masked_fill_(done, 0.0)
-        self.episode_length.masked_fill_(done, 0.0)
+        self.episode_return.masked_fill_(ended, 0.0)
+        self.episode_length.masked_fill_(ended, 0.0)
 
     def pop(self) -> dict[str, float]:
         """Means since the last pop (one host sync) and reset the sums.
@@ -116,20 +124,27 @@ def collect_rollout(
     storage: RolloutStorage,
     obs: Obs,
     stats: EpisodeStats | None = None,
+    starts: ExpertStarts | None = None,
 ) -> Obs:
     """Fill ``storage`` (cleared first) with ``storage.num_steps`` steps from ``obs`` on
     and compute advantages/returns. Returns the observation after the last step (feed it
-    to the next call). No host sync happens here."""
+    to the next call). With ``starts``, the expert drives the envs it says (weight 0) and
+    ``stats`` counts only the episodes it did not start. No host sync happens here."""
     cfg = ppo.cfg
     storage.clear()
     for _ in range(storage.num_steps):
         out = ppo.act(obs)
-        storage.add(obs, out.actions, out.log_prob, out.value, out.mu, out.sigma)
-        obs, reward, terminated, truncated, info = env.step(out.actions.clamp(-1.0, 1.0))
+        actions, weights = out.actions.clamp(-1.0, 1.0), None
+        if starts is not None:
+            actions, weights = starts.choose(obs, actions)
+        storage.add(obs, out.actions, out.log_prob, out.value, out.mu, out.sigma, weights)
+        obs, reward, terminated, truncated, info = env.step(actions)
         terminated = terminated.bool()
         truncated = truncated.bool()
         if stats is not None:
-            stats.update(reward, terminated, truncated, info)
+            stats.update(reward, terminated, truncated, info, None if starts is None else ~starts.aided)
+        if starts is not None:
+            starts.advance(terminated | truncated)
         if cfg.value_bootstrap:
             reward = bootstrap_timeouts(reward, out.value, terminated, truncated, cfg.gamma)
         storage.add_outcome(reward, terminated | truncated)
@@ -141,19 +156,40 @@ class Runner:
     """env + :class:`PPO` + storage + episode statistics.
 
     ``runner.train_iteration()`` collects one rollout, runs one update and returns the
-    learner metrics merged with ``episode/*`` statistics and ``time/*`` throughput."""
+    learner metrics merged with ``episode/*`` statistics and ``time/*`` throughput.
+    ``expert``: the teacher of ``cfg.expert_starts`` (:mod:`.starts`), required when that is > 0."""
 
-    def __init__(self, env: Any, ppo: PPO) -> None:
+    def __init__(self, env: Any, ppo: PPO, expert: Teacher | None = None) -> None:
         self.env = env
         self.ppo = ppo
         self.storage = ppo.make_storage()
         self.stats = EpisodeStats(env.num_envs, ppo.device)
         self.obs: Obs | None = None
         self.env_steps = 0
+        cfg = ppo.cfg
+        self.starts: ExpertStarts | None = None
+        if cfg.expert_starts > 0:
+            if expert is None:
+                raise ConfigError(f"expert_starts={cfg.expert_starts} needs an expert to drive the starts")
+            self.starts = ExpertStarts(
+                expert, env.num_envs, cfg.expert_starts, cfg.expert_start_steps, cfg.seed, ppo.device
+            )
 
     def reset(self) -> None:
-        """``env.reset()`` and keep the observation."""
+        """``env.reset()`` and keep the observation; every env starts an episode."""
         self.obs = self.env.reset()
+        if self.starts is not None:
+            self.starts.begin(torch.ones(self.env.num_envs, dtype=torch.bool, device=self.ppo.device))
+
+    def state_dict(self) -> dict[str, Any]:
+        """The expert starts' state (the learner and the env checkpoint themselves)."""
+        return {"starts": self.starts.state_dict() if self.starts is not None else None}
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        if (state.get("starts") is None) != (self.starts is None):
+            raise ValueError("the checkpoint's expert starts do not match this run's expert_starts setting")
+        if self.starts is not None:
+            self.starts.load_state_dict(state["starts"])
 
     def train_iteration(self) -> dict[str, float]:
         """One rollout + one update; returns metrics (floats)."""
@@ -161,7 +197,7 @@ class Runner:
             self.reset()
         assert self.obs is not None
         t0 = time.perf_counter()
-        self.obs = collect_rollout(self.env, self.ppo, self.storage, self.obs, self.stats)
+        self.obs = collect_rollout(self.env, self.ppo, self.storage, self.obs, self.stats, self.starts)
         if self.ppo.device.type == "cuda":
             torch.cuda.synchronize(self.ppo.device)
         t1 = time.perf_counter()

@@ -100,6 +100,7 @@ class Minibatch(NamedTuple):
     advantages: torch.Tensor  # (B,)
     mu: torch.Tensor  # (B, A)
     sigma: torch.Tensor  # (B, A)
+    weights: torch.Tensor  # (B,) 1 for the policy's own steps, 0 for steps it did not choose (not trained on)
     indices: torch.Tensor  # (B,) int64 index into the flattened T*N
 
 
@@ -137,6 +138,7 @@ class RolloutStorage:
         self.sigma = f32(T, N, A)
         self.rewards = f32(T, N)
         self.dones = torch.zeros((T, N), dtype=torch.bool, device=self.device)
+        self.weights = f32(T, N)
         self.advantages = f32(T, N)
         self.returns = f32(T, N)
         self.step = 0
@@ -165,10 +167,12 @@ class RolloutStorage:
         values: torch.Tensor,
         mu: torch.Tensor,
         sigma: torch.Tensor,
+        weights: torch.Tensor | None = None,
     ) -> None:
         """Write the pre-step part of step ``self.step`` (call before ``env.step``).
 
-        obs[k] (N, *shape_k); actions, mu, sigma (N, A); log_probs, values (N,).
+        obs[k] (N, *shape_k); actions, mu, sigma (N, A); log_probs, values (N,); weights (N,) in {0, 1}, 0 where
+        the env was not driven by these actions (the losses skip it), all 1 when omitted.
         Extra keys in ``obs`` are ignored."""
         if self.full:
             raise IndexError(f"rollout storage is full ({self.num_steps} steps); call clear()")
@@ -184,6 +188,10 @@ class RolloutStorage:
         self.values[t].copy_(values)
         self.mu[t].copy_(mu)
         self.sigma[t].copy_(sigma.expand_as(self.sigma[t]))
+        if weights is None:
+            self.weights[t].fill_(1.0)
+        else:
+            self.weights[t].copy_(weights)
         self._pending = True
 
     def add_outcome(self, rewards: torch.Tensor, dones: torch.Tensor) -> None:
@@ -225,9 +233,12 @@ class RolloutStorage:
         flat_obs = {k: self.flat(v) for k, v in self.obs.items()}
         flat = [
             self.flat(x)
-            for x in (self.actions, self.log_probs, self.values, self.returns, self.advantages, self.mu, self.sigma)
-        ]
+            for x in (
+                self.actions, self.log_probs, self.values, self.returns, self.advantages, self.mu, self.sigma,
+                self.weights,
+            )
+        ]  # fmt: skip
         for i in range(num_minibatches):
             idx = perm[i * size : (i + 1) * size]
-            a, lp, v, r, adv, mu, sg = (x[idx] for x in flat)
-            yield Minibatch({k: o[idx] for k, o in flat_obs.items()}, a, lp, v, r, adv, mu, sg, idx)
+            a, lp, v, r, adv, mu, sg, w = (x[idx] for x in flat)
+            yield Minibatch({k: o[idx] for k, o in flat_obs.items()}, a, lp, v, r, adv, mu, sg, w, idx)
