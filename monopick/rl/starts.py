@@ -9,9 +9,10 @@ learns from there backwards. The policy still sees only its own observation; the
 and is not deployed.
 
 The expert's steps are not the policy's: their actions were not sampled from it, so they carry weight 0 in the PPO
-losses (``RolloutStorage.add``). GAE needs no change: the expert drives only the first steps of an episode, so no
-policy step's return reaches back into them. The episode statistics count only the episodes the policy drove from
-the reset, so the success rates stay those of the task.
+losses and the advantage normalisation (``RolloutStorage.add``); the KL that steers an adaptive lr still reads
+them, as a measure of how far the policy moved on the states it was shown. GAE needs no change: the expert drives
+only the first steps of an episode, so no policy step's return reaches back into them. The episode statistics
+count only the episodes the policy drove from the reset, so the success rates stay those of the task.
 
 Per-env state, all on the env's device: steps the expert still drives int32 (N,), whether the episode began with the
 expert bool (N,), and one generator.
