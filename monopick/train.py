@@ -363,16 +363,14 @@ def train(argv: list[str] | None = None) -> Path:
     ppo.sample_generator.manual_seed(ppo_cfg.seed * 2 + 1 + 7919 * rank)  # each rank explores differently
     expert = ScriptedExpert(env) if ppo_cfg.teacher == "expert" or ppo_cfg.expert_starts > 0 else None
     runner = DaggerRunner(env, ppo, expert) if ppo_cfg.teacher == "expert" else Runner(env, ppo, expert)
+    runner_key = "dagger" if isinstance(runner, DaggerRunner) else "runner"  # the checkpoint entry of its state
     start_iteration, wall_offset = 0, 0.0
     initialised_from = resumed.get("init_policy") if resumed is not None else None
     if args.init_policy:
         initialised_from = init_from_policy(args.init_policy, ppo, env_cfg)
     if resumed is not None:
         ppo.load_state_dict(resumed["ppo"])
-        if isinstance(runner, DaggerRunner):
-            runner.load_state_dict(resumed["dagger"])
-        else:
-            runner.load_state_dict(resumed.get("runner", {}))
+        runner.load_state_dict(resumed.get(runner_key) or {})  # a PPO checkpoint of before expert starts has none
         runner.obs = env.load_state_dict(resumed["env_state"])
         runner.env_steps = resumed["env_steps"]
         start_iteration, wall_offset = resumed["iteration"], resumed["wall_s"]
@@ -391,8 +389,7 @@ def train(argv: list[str] | None = None) -> Path:
                 "ppo_config": ppo_cfg.to_dict(),
                 "ppo": ppo.state_dict(),
                 "env_state": env.state_dict(),
-                "dagger": runner.state_dict() if isinstance(runner, DaggerRunner) else None,
-                "runner": runner.state_dict() if not isinstance(runner, DaggerRunner) else None,
+                runner_key: runner.state_dict(),
                 "init_policy": initialised_from,
             },
             checkpoint_path,
