@@ -1,7 +1,9 @@
 """Training curves from a run folder's ``metrics.csv``: one run's figures, and several runs side by side.
 
 Iterations in which no episode ended log no reward or rates; the curves skip them and show a running mean over the
-last ~2 % of the points.
+last ~2 % of the points. Per-episode columns (:data:`PER_EPISODE`) weigh each point by the episodes that ended in its
+iteration (the ``episodes`` column; runs logged before it have none and get equal weights), so that an iteration in
+which one straggling env finished counts as one episode, not as a whole iteration's worth.
 """
 
 from __future__ import annotations
@@ -25,14 +27,31 @@ def read_metrics(folder: Path) -> tuple[list[float], dict[str, list[float]]]:
     return columns.get("env_steps", []), columns
 
 
-def _smoothed(steps: list[float], values: list[float], window: int) -> tuple[list[float], list[float]]:
-    """The finite points of a column, each the mean of itself and up to ``window - 1`` finite points before it."""
-    points = [(x, y) for x, y in zip(steps, values, strict=True) if math.isfinite(y)]
-    xs = [x for x, _ in points]
-    ys = [y for _, y in points]
-    return xs, [
-        sum(ys[max(0, i - window + 1) : i + 1]) / len(ys[max(0, i - window + 1) : i + 1]) for i in range(len(ys))
-    ]
+PER_EPISODE = ("episode_reward", "episode_length", "grasp_rate", "lift_align_rate", "stack_rate")
+"""Columns that are means over the episodes that ended in an iteration."""
+
+
+def _smoothed(
+    steps: list[float], values: list[float], window: int, weights: list[float] | None = None
+) -> tuple[list[float], list[float]]:
+    """The finite points of a column, each the mean of itself and up to ``window - 1`` finite points before it,
+    weighted by ``weights`` (equal weights when None)."""
+    weights = [1.0] * len(values) if weights is None else weights
+    points = [(x, y, w) for x, y, w in zip(steps, values, weights, strict=True) if math.isfinite(y) and w > 0]
+    xs = [x for x, _, _ in points]
+    means = []
+    for i in range(len(points)):
+        span = points[max(0, i - window + 1) : i + 1]
+        means.append(sum(y * w for _, y, w in span) / sum(w for _, _, w in span))
+    return xs, means
+
+
+def _curve(steps: list[float], columns: dict[str, list[float]], name: str, window: int) -> tuple[list, list]:
+    """:func:`_smoothed` of one column, per-episode columns weighted by the episodes behind each point."""
+    weights = columns.get("episodes") if name in PER_EPISODE else None
+    if weights is not None and not any(math.isfinite(w) for w in weights):
+        weights = None  # a run logged before the ``episodes`` column
+    return _smoothed(steps, columns.get(name, [math.nan] * len(steps)), window, weights)
 
 
 def plot_run(folder: Path) -> list[Path]:
@@ -52,12 +71,12 @@ def plot_run(folder: Path) -> list[Path]:
 
     written = []
     fig, ax = plt.subplots(figsize=(6, 3.5))
-    ax.plot(*_smoothed(steps, column("episode_reward"), window), label="episode reward")
+    ax.plot(*_curve(steps, columns, "episode_reward", window), label="episode reward")
     ax.set_xlabel("env steps")
     ax.set_ylabel("mean episode reward")
     twin = ax.twinx()
     for name in ("grasp_rate", "lift_align_rate", "stack_rate"):
-        twin.plot(*_smoothed(steps, column(name), window), "--", label=name.replace("_rate", ""))
+        twin.plot(*_curve(steps, columns, name, window), "--", label=name.replace("_rate", ""))
     twin.set_ylabel("success rate")
     twin.set_ylim(0, 1.02)
     fig.legend(loc="lower center", ncol=4, fontsize=8)
@@ -106,7 +125,7 @@ def compare_runs(folders: list[Path], out: Path, metrics: tuple[str, ...] = ("st
         for ax, name in zip(axes[0], metrics, strict=True):
             if name not in columns:
                 raise ValueError(f"{folder}/metrics.csv has no column {name!r}")
-            ax.plot(*_smoothed(steps, columns[name], window), label=Path(folder).name)
+            ax.plot(*_curve(steps, columns, name, window), label=Path(folder).name)
     for ax, name in zip(axes[0], metrics, strict=True):
         ax.set_title(name)
         ax.set_xlabel("env steps")

@@ -37,11 +37,12 @@ from .viz import mosaic, save_png
 CHECKPOINT_FORMAT = "monopick-checkpoint-1"
 POLICY_FORMAT = "monopick-policy-1"
 CSV_COLUMNS = (
-    "iteration", "env_steps", "wall_s", "steps_per_s", "episode_reward", "episode_length",
+    "iteration", "env_steps", "wall_s", "steps_per_s", "episodes", "episode_reward", "episode_length",
     "grasp_rate", "lift_align_rate", "stack_rate", "r_dis", "r_lif", "r_ali", "r_sta",
     "actor_loss", "critic_loss", "kl", "clip_fraction", "entropy", "lr", "teacher_share", "val_loss",
 )  # fmt: skip
 _FROM_RUNNER = {
+    "episodes": "episode/episodes",
     "episode_reward": "episode/episode_return",
     "episode_length": "episode/episode_length",
     "grasp_rate": "episode/grasped_rate",

@@ -1,10 +1,14 @@
 """Training curves: one run's figures and the side-by-side comparison of several runs, from handmade metrics."""
 
 import csv
+import math
 import random
 
+import numpy as np
+import pytest
+
 from monopick.cli import main as cli
-from monopick.plots import read_metrics
+from monopick.plots import _curve, read_metrics
 from monopick.train import CSV_COLUMNS
 
 
@@ -40,3 +44,30 @@ def test_compare_plots_runs_side_by_side_and_names_bad_input(tmp_path, capsys):
     assert "holds no metrics.csv" in capsys.readouterr().err
     assert cli(["compare", *runs, "--out", str(out), "--metrics", "no_such_column"]) == 2
     assert "no column 'no_such_column'" in capsys.readouterr().err
+
+
+def test_per_episode_curves_weigh_each_iteration_by_its_episodes():
+    rng = np.random.default_rng(random.randrange(1 << 30))
+    n, window = 60, 7
+    steps = [1000.0 * (i + 1) for i in range(n)]
+    episodes = rng.integers(0, 130, n).astype(float)
+    rate = np.where(episodes > 0, rng.random(n), np.nan)
+    columns = {"episodes": list(episodes), "grasp_rate": list(rate), "actor_loss": list(rate)}
+    xs, ys = _curve(steps, columns, "grasp_rate", window)
+    kept = np.flatnonzero(episodes > 0)
+    assert xs == [steps[i] for i in kept]
+    for j, y in enumerate(ys):
+        span = kept[max(0, j - window + 1) : j + 1]
+        assert y == pytest.approx(np.sum(rate[span] * episodes[span]) / np.sum(episodes[span]), rel=1e-12)
+    # Losses are per iteration, not per episode: equal weights.
+    _, losses = _curve(steps, columns, "actor_loss", window)
+    assert losses[-1] == pytest.approx(np.mean(rate[kept[-window:]]), rel=1e-12)
+
+
+def test_one_straggling_episode_moves_the_rate_curve_by_its_share():
+    steps = [1.0, 2.0, 3.0, 4.0]
+    columns = {"episodes": [128.0, 128.0, 128.0, 1.0], "grasp_rate": [0.0, 0.0, 0.0, 1.0]}
+    assert _curve(steps, columns, "grasp_rate", 4)[1][-1] == pytest.approx(1.0 / 385.0)
+    # A run logged before the ``episodes`` column weighs iterations equally.
+    old = {"episodes": [math.nan] * 4, "grasp_rate": [0.0, 0.0, 0.0, 1.0]}
+    assert _curve(steps, old, "grasp_rate", 4)[1][-1] == pytest.approx(0.25)

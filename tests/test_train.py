@@ -66,6 +66,14 @@ def test_reward_alpha_is_written_into_the_runs_env_config(tmp_path):
     assert load_checkpoint(run / "checkpoint.pt")["env_config"]["reward_alpha"] == alpha
 
 
+def test_the_log_counts_the_episodes_behind_each_rows_means(tmp_path, monkeypatch):
+    # Episodes of 5 steps, 2 envs, 8 steps per iteration: they end at steps 5 | 10, 15 | 20 | 25, 30 of each env.
+    monkeypatch.setitem(PRESETS["cpu-smoke"]["env"], "episode_length", 5)
+    logged = rows(train([*SMOKE, "--iterations", "4", "--out", str(tmp_path / "run")]))
+    assert [float(r["episodes"]) for r in logged] == [2.0, 4.0, 2.0, 4.0]
+    assert all(float(r["episode_length"]) == 5.0 for r in logged)
+
+
 def test_missing_or_corrupt_checkpoints_are_named(tmp_path, capsys):
     assert main([*SMOKE, "--out", str(tmp_path / "none"), "--resume"]) == 2
     assert "no checkpoint" in capsys.readouterr().err
