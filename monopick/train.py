@@ -82,9 +82,10 @@ PRESETS: dict[str, dict[str, Any]] = {
         "iterations": 2000,
     },
     "gpu-state": {
-        "doc": "the privileged MLP baseline on 4096 GPU envs",
-        "env": {"num_envs": 4096, "image_size": 8, "validate_actions": False},
-        "ppo": {"obs_mode": "state"},
+        "doc": "PPO on the privileged state (cube centres) on 4096 GPU envs, with the settings that made PPO grasp "
+        "on 128 and 512 CPU envs: r_dis gain alpha 2, initial log-std -1, fixed lr 3e-4",
+        "env": {"num_envs": 4096, "image_size": 8, "validate_actions": False, "reward_alpha": 2.0},
+        "ppo": {"obs_mode": "state", "init_log_std": -1.0, "lr_schedule": "fixed", "lr": 3e-4},
         "iterations": 1000,
     },
     "paper-pixels": {
@@ -271,10 +272,14 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     return build_parser(apply_overrides(PPOConfig(), PRESETS[preset]["ppo"])).parse_args(argv)
 
 
+ENV_FLAGS = ("num_envs", "image_size", "device", "renderer", "reward_alpha")
+"""The ``monopick train`` flags that set an :class:`EnvConfig` field of the same name."""
+
+
 def _configs(args: argparse.Namespace) -> tuple[EnvConfig, PPOConfig, int]:
     preset = PRESETS[args.preset]
     env_settings = dict(preset["env"])
-    for name in ("num_envs", "image_size", "device", "renderer", "reward_alpha"):
+    for name in ENV_FLAGS:
         if getattr(args, name) is not None:
             env_settings[name] = getattr(args, name)
     env_cfg = EnvConfig(**env_settings)
@@ -285,6 +290,35 @@ def _configs(args: argparse.Namespace) -> tuple[EnvConfig, PPOConfig, int]:
     if iterations < 1 or args.checkpoint_every < 1:
         raise ValueError("--iterations and --checkpoint-every must be >= 1")
     return env_cfg, ppo_cfg, iterations
+
+
+def _flags_given(argv: list[str]) -> set[str]:
+    """The argparse names of the long flags written on ``argv`` (``--ppo-lr=1e-3`` and ``--no-ppo-x`` included)."""
+    names = {token[2:].split("=", 1)[0].replace("-", "_") for token in argv if token.startswith("--")}
+    return {name[3:] if name.startswith("no_ppo_") else name for name in names}
+
+
+def _settings_against_run(args: argparse.Namespace, argv: list[str], resumed: dict) -> list[str]:
+    """The settings on ``argv`` that differ from the run being resumed, as ``"--flag asked (the run: saved)"``; a
+    resumed run keeps the settings it started with, so these would be silently dropped."""
+    given = _flags_given(argv)
+    asked = [(name, getattr(args, name), resumed["env_config"].get(name)) for name in ENV_FLAGS if name in given]
+    asked += [
+        (f"ppo_{field}", getattr(args, f"ppo_{field}"), saved)
+        for field, saved in resumed["ppo_config"].items()
+        if f"ppo_{field}" in given
+    ]
+    if "preset" in given and resumed.get("preset") is not None:  # checkpoints before the preset was saved: unknown
+        asked.append(("preset", args.preset, resumed["preset"]))
+    return [
+        f"--{name.replace('_', '-')} {value} (the run: {saved})"
+        for name, value, saved in asked
+        if _as_tuple(value) != _as_tuple(saved)
+    ]
+
+
+def _as_tuple(value: Any) -> Any:
+    return tuple(value) if isinstance(value, list) else value
 
 
 def init_from_policy(path: str | Path, ppo: Any, env_cfg: EnvConfig) -> dict[str, Any]:
@@ -322,6 +356,7 @@ def _launch_ranks(args: argparse.Namespace, argv: list[str]) -> int:
 def train(argv: list[str] | None = None) -> Path:
     """Run ``monopick train`` with ``argv``; returns the run folder. Under ``torchrun`` every rank runs this with its
     own envs (seed + rank) on its own GPU; rank 0 alone logs, plots and writes the learner."""
+    argv = sys.argv[1:] if argv is None else argv
     args = parse_args(argv)
     out = Path(args.out or f"runs/{args.preset}")
     rank = int(os.environ.get("RANK", "0"))
@@ -330,10 +365,18 @@ def train(argv: list[str] | None = None) -> Path:
         raise ValueError("--init-policy starts a new run; --resume continues one: pass one of them")
     resumed = load_checkpoint(checkpoint_path) if args.resume else None
     if resumed is not None:
+        conflicts = _settings_against_run(args, argv, resumed)
+        if conflicts:
+            raise ValueError(
+                f"--resume continues {out} with the settings it started with, and this command line asks for "
+                f"others: {'; '.join(conflicts)}. Drop them, or start a new run from its weights with --init-policy"
+            )
+        preset_name = resumed.get("preset")  # None: a checkpoint from before the preset was saved
         env_cfg = EnvConfig(**resumed["env_config"])
         ppo_cfg = PPOConfig(**resumed["ppo_config"])
         iterations = args.iterations if args.iterations is not None else resumed["iterations"]
     else:
+        preset_name = args.preset
         env_cfg, ppo_cfg, iterations = _configs(args)
         if checkpoint_path.exists():
             raise ValueError(f"{out} already holds a run: pass --resume to continue it or choose another --out")
@@ -382,6 +425,7 @@ def train(argv: list[str] | None = None) -> Path:
         _atomic_save(
             {
                 "format": CHECKPOINT_FORMAT,
+                "preset": preset_name,
                 "iteration": iteration,
                 "iterations": iterations,
                 "env_steps": runner.env_steps,
@@ -396,7 +440,9 @@ def train(argv: list[str] | None = None) -> Path:
             checkpoint_path,
         )
 
-    progress = tqdm(range(start_iteration, iterations), desc=f"train {args.preset}", disable=args.quiet or not leader)
+    progress = tqdm(
+        range(start_iteration, iterations), desc=f"train {preset_name or out.name}", disable=args.quiet or not leader
+    )
     iteration = start_iteration
     deadline = None if args.max_minutes is None else time.perf_counter() + 60.0 * args.max_minutes
     device = env_cfg.resolved_device()

@@ -83,6 +83,20 @@ def test_missing_or_corrupt_checkpoints_are_named(tmp_path, capsys):
     assert "not a readable checkpoint" in capsys.readouterr().err
 
 
+def test_resume_refuses_settings_that_differ_from_the_run(tmp_path, capsys):
+    run = train([*SMOKE, "--iterations", "1", "--out", str(tmp_path / "run"), "--ppo-lr", "1e-3"])
+    before = (run / "checkpoint.pt").read_bytes()
+    resume = [*SMOKE, "--iterations", "2", "--out", str(run), "--resume"]
+    assert main([*resume, "--num-envs", "4", "--ppo-lr=2e-3"]) == 2
+    err = capsys.readouterr().err
+    assert "--num-envs 4 (the run: 2)" in err and "--ppo-lr 0.002 (the run: 0.001)" in err
+    assert main([*resume, "--preset", "cpu-state"]) == 2
+    assert "--preset cpu-state (the run: cpu-smoke)" in capsys.readouterr().err
+    assert (run / "checkpoint.pt").read_bytes() == before  # refused before anything was touched
+    assert main([*resume, "--ppo-lr", "0.001"]) == 0  # the run's own settings, spelled out again, are fine
+    assert load_checkpoint(run / "checkpoint.pt")["iteration"] == 2
+
+
 def test_an_existing_run_is_not_overwritten(tmp_path, capsys):
     train([*SMOKE, "--iterations", "1", "--out", str(tmp_path / "run")])
     assert main([*SMOKE, "--iterations", "1", "--out", str(tmp_path / "run")]) == 2
