@@ -313,11 +313,15 @@ def _settings_against_run(args: argparse.Namespace, argv: list[str], resumed: di
     return [
         f"--{name.replace('_', '-')} {value} (the run: {saved})"
         for name, value, saved in asked
-        if _as_tuple(value) != _as_tuple(saved)
+        if _comparable(name, value) != _comparable(name, saved)
     ]
 
 
-def _as_tuple(value: Any) -> Any:
+def _comparable(name: str, value: Any) -> Any:
+    """``value`` of flag ``name`` in one spelling: devices resolved (``None`` and ``"cuda"`` as ``"cuda:0"``)."""
+    if name == "device":
+        device = EnvConfig(device=value).resolved_device()
+        return "cuda:0" if device == "cuda" else device
     return tuple(value) if isinstance(value, list) else value
 
 
