@@ -18,14 +18,17 @@ def rows(folder):
 @pytest.mark.parametrize(
     "extra", [[], ["--ppo-expert-starts", "0.5", "--ppo-expert-start-steps", "30", "--ppo-horizon", "40"]]
 )
-def test_resume_continues_exactly_like_an_uninterrupted_run(tmp_path, extra):
+def test_resume_continues_exactly_like_an_uninterrupted_run(tmp_path, monkeypatch, extra):
+    # Episodes of 12 steps: one is under way at the resume, so its return must carry across it.
+    monkeypatch.setitem(PRESETS["cpu-smoke"]["env"], "episode_length", 12)
     straight = train([*SMOKE, *extra, "--iterations", "4", "--out", str(tmp_path / "a")])
     train([*SMOKE, *extra, "--iterations", "2", "--out", str(tmp_path / "b")])
     resumed = train([*SMOKE, "--iterations", "4", "--out", str(tmp_path / "b"), "--resume"])
     a, b = rows(straight), rows(resumed)
     assert [r["iteration"] for r in b] == ["1", "2", "3", "4"] and list(a[0]) == list(CSV_COLUMNS)
     for ra, rb in zip(a, b, strict=True):
-        for key in ("env_steps", "actor_loss", "critic_loss", "kl", "entropy", "lr", "r_dis"):
+        compared = ("env_steps", "episodes", "episode_reward", "episode_length", "r_dis")
+        for key in (*compared, "actor_loss", "critic_loss", "kl", "entropy", "lr"):
             assert ra[key] == rb[key], (ra["iteration"], key)
     pa = load_checkpoint(straight / "checkpoint.pt")["ppo"]["model"]
     pb = load_checkpoint(resumed / "checkpoint.pt")["ppo"]["model"]

@@ -194,7 +194,7 @@ class DaggerRunner:
             "buffer": {k: buf[:filled] for k, buf in self.buffer.items()},
             "labels": self.labels[:filled],
             "control_generator": self.control_generator.get_state(),
-            "stats": (self.stats.episode_return, self.stats.episode_length),
+            "stats": self.stats.state_dict(),
             "teacher": self.teacher.state_dict() if hasattr(self.teacher, "state_dict") else None,
         }
 
@@ -207,7 +207,6 @@ class DaggerRunner:
             buf[:filled] = state["buffer"][k].to(buf.device)
         self.labels[:filled] = state["labels"].to(self.labels.device)
         self.control_generator.set_state(torch.as_tensor(state["control_generator"]).cpu())
-        self.stats.episode_return.copy_(state["stats"][0])
-        self.stats.episode_length.copy_(state["stats"][1])
+        self.stats.load_state_dict(state["stats"])
         if state["teacher"] is not None:
             self.teacher.load_state_dict(state["teacher"])

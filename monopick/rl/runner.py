@@ -19,7 +19,7 @@ env, learner, storage and statistics into ``train_iteration()``.
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import torch
@@ -90,6 +90,15 @@ class EpisodeStats:
         )
         self.episode_return.masked_fill_(ended, 0.0)
         self.episode_length.masked_fill_(ended, 0.0)
+
+    def state_dict(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """The running episodes' (return, length), float64 (N,) each: a resumed run needs them so that the
+        episodes under way at the checkpoint count their whole return and length."""
+        return self.episode_return, self.episode_length
+
+    def load_state_dict(self, state: Sequence[torch.Tensor]) -> None:
+        self.episode_return.copy_(state[0])
+        self.episode_length.copy_(state[1])
 
     def pop(self) -> dict[str, float]:
         """Means since the last pop (one host sync) and reset the sums.
@@ -182,14 +191,20 @@ class Runner:
             self.starts.begin(torch.ones(self.env.num_envs, dtype=torch.bool, device=self.ppo.device))
 
     def state_dict(self) -> dict[str, Any]:
-        """The expert starts' state (the learner and the env checkpoint themselves)."""
-        return {"starts": self.starts.state_dict() if self.starts is not None else None}
+        """The expert starts' state and the running episodes' statistics (the learner and the env checkpoint
+        themselves)."""
+        return {
+            "starts": self.starts.state_dict() if self.starts is not None else None,
+            "stats": self.stats.state_dict(),
+        }
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
         if (state.get("starts") is None) != (self.starts is None):
             raise ValueError("the checkpoint's expert starts do not match this run's expert_starts setting")
         if self.starts is not None:
             self.starts.load_state_dict(state["starts"])
+        if "stats" in state:  # checkpoints from before it was saved resume with the running episodes at zero
+            self.stats.load_state_dict(state["stats"])
 
     def train_iteration(self) -> dict[str, float]:
         """One rollout + one update; returns metrics (floats)."""
