@@ -235,7 +235,12 @@ def build_parser(ppo_defaults: PPOConfig | None = None) -> argparse.ArgumentPars
     )
     parser.add_argument("--out", default=None, help="run folder (default runs/<preset>)")
     parser.add_argument("--checkpoint-every", type=int, default=50, help="iterations between checkpoints")
-    parser.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint.pt")
+    parser.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the run in --out from its checkpoint.pt, with the settings it started with (settings flags "
+        "that differ from them are refused; --iterations, --max-minutes, --checkpoint-every, --watch may change)",
+    )
     parser.add_argument(
         "--init-policy",
         default=None,
