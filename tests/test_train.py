@@ -26,8 +26,8 @@ def test_resume_continues_exactly_like_an_uninterrupted_run(tmp_path, monkeypatc
     resumed = train([*SMOKE, "--iterations", "4", "--out", str(tmp_path / "b"), "--resume"])
     a, b = rows(straight), rows(resumed)
     assert [r["iteration"] for r in b] == ["1", "2", "3", "4"] and list(a[0]) == list(CSV_COLUMNS)
+    compared = ("env_steps", "episodes", "episode_reward", "episode_length", "r_dis")
     for ra, rb in zip(a, b, strict=True):
-        compared = ("env_steps", "episodes", "episode_reward", "episode_length", "r_dis")
         for key in (*compared, "actor_loss", "critic_loss", "kl", "entropy", "lr"):
             assert ra[key] == rb[key], (ra["iteration"], key)
     pa = load_checkpoint(straight / "checkpoint.pt")["ppo"]["model"]
