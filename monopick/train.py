@@ -298,9 +298,11 @@ def _configs(args: argparse.Namespace) -> tuple[EnvConfig, PPOConfig, int]:
 
 
 def _flags_given(argv: list[str]) -> set[str]:
-    """The argparse names of the long flags written on ``argv`` (``--ppo-lr=1e-3`` and ``--no-ppo-x`` included)."""
-    names = {token[2:].split("=", 1)[0].replace("-", "_") for token in argv if token.startswith("--")}
-    return {name[3:] if name.startswith("no_ppo_") else name for name in names}
+    """The argparse names of the flags written on ``argv``, as argparse reads them (``--ppo-lr=1e-3``,
+    ``--no-ppo-x`` and abbreviations included): with every default a marker, the flags not given keep it."""
+    parser, unset = build_parser(), object()
+    parser.set_defaults(**dict.fromkeys(vars(parser.parse_args([])), unset))
+    return {name for name, value in vars(parser.parse_args(argv)).items() if value is not unset}
 
 
 def _settings_against_run(args: argparse.Namespace, argv: list[str], resumed: dict) -> list[str]:

@@ -96,6 +96,8 @@ def test_resume_refuses_settings_that_differ_from_the_run(tmp_path, capsys):
     assert main([*resume, "--preset", "cpu-state"]) == 2
     assert "--preset cpu-state (the run: cpu-smoke)" in capsys.readouterr().err
     assert (run / "checkpoint.pt").read_bytes() == before  # refused before anything was touched
+    assert main([*resume, "--num-env", "4"]) == 2  # argparse's abbreviations are read as argparse reads them
+    assert "--num-envs 4 (the run: 2)" in capsys.readouterr().err
     assert main([*resume, "--device", "cuda"]) == 2
     assert "--device cuda (the run: cpu)" in capsys.readouterr().err
     assert main([*resume, "--ppo-lr", "0.001"]) == 0  # the run's own settings, spelled out again, are fine
