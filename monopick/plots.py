@@ -46,12 +46,17 @@ def _smoothed(
     return xs, means
 
 
+def _column(steps: list[float], columns: dict[str, list[float]], name: str) -> list[float]:
+    """One column's values, all NaN for a column the run did not log."""
+    return columns.get(name, [math.nan] * len(steps))
+
+
 def _curve(steps: list[float], columns: dict[str, list[float]], name: str, window: int) -> tuple[list, list]:
     """:func:`_smoothed` of one column, per-episode columns weighted by the episodes behind each point."""
     weights = columns.get("episodes") if name in PER_EPISODE else None
     if weights is not None and not any(math.isfinite(w) for w in weights):
         weights = None  # a run logged before the ``episodes`` column
-    return _smoothed(steps, columns.get(name, [math.nan] * len(steps)), window, weights)
+    return _smoothed(steps, _column(steps, columns, name), window, weights)
 
 
 def plot_run(folder: Path) -> list[Path]:
@@ -65,10 +70,6 @@ def plot_run(folder: Path) -> list[Path]:
     if not steps:
         return []
     window = max(1, len(steps) // 50)
-
-    def column(name: str) -> list[float]:
-        return columns.get(name, [math.nan] * len(steps))
-
     written = []
     fig, ax = plt.subplots(figsize=(6, 3.5))
     ax.plot(*_curve(steps, columns, "episode_reward", window), label="episode reward")
@@ -83,7 +84,7 @@ def plot_run(folder: Path) -> list[Path]:
     fig.tight_layout(rect=(0.0, 0.07, 1.0, 1.0))  # the legend row stays clear of the axes
     fig.savefig(folder / "reward.png", dpi=120)
     written.append(folder / "reward.png")
-    dagger = any(math.isfinite(v) for v in column("teacher_share"))
+    dagger = any(math.isfinite(v) for v in _column(steps, columns, "teacher_share"))
     panels = (
         ("actor_loss", "imitation loss (variance-weighted MSE)", "dataset"),
         ("teacher_share", "schedules", "teacher's share of control"),
@@ -92,17 +93,17 @@ def plot_run(folder: Path) -> list[Path]:
         panels = (("actor_loss", "actor loss", "dataset"), ("critic_loss", "critic loss", "dataset"))
     fig, axes = plt.subplots(1, 2, figsize=(8, 3.2))
     for ax, (name, title, label) in zip(axes, panels, strict=True):
-        xs, ys = _smoothed(steps, column(name), window)
+        xs, ys = _curve(steps, columns, name, window)
         ax.plot(xs, ys, label=label)
         if name == "actor_loss" and dagger:
-            held_xs, held_ys = _smoothed(steps, column("val_loss"), window)
+            held_xs, held_ys = _curve(steps, columns, "val_loss", window)
             if held_ys:
                 ax.plot(held_xs, held_ys, label="held-out envs")
                 ax.legend(fontsize=8)
             if min(ys + held_ys, default=0.0) > 0:
                 ax.set_yscale("log")
         if name == "teacher_share":
-            lr = column("lr")
+            lr = _column(steps, columns, "lr")
             if lr and math.isfinite(lr[0]) and lr[0] > 0:
                 ax.plot(steps, [v / lr[0] for v in lr], label="lr / first lr")
             ax.legend(fontsize=8)
