@@ -159,13 +159,38 @@ def prepare_slots(
     slot_color_out[slot] = wp.vec3(_srgb_to_linear(color[0]), _srgb_to_linear(color[1]), _srgb_to_linear(color[2]))
 
 
+NO_SLOPE = wp.constant(1.0e30)
+"""Slope bound [1] that stands for "unbounded" in :func:`_slope_range` (rays up to parallel to the image plane)."""
+
+
 @wp.func
-def _tangent_slopes(lateral: float, depth: float, radius: float) -> wp.vec2:
-    """Slopes ``lateral / depth`` of the two lines through the camera centre tangent to a circle of ``radius`` at
-    ``(lateral, depth)``, lower first; requires ``depth > radius`` (circle wholly in front of the camera)."""
-    root = radius * wp.sqrt(wp.max(lateral * lateral + depth * depth - radius * radius, 0.0))
-    inv = 1.0 / (depth * depth - radius * radius)
-    return wp.vec2((lateral * depth - root) * inv, (lateral * depth + root) * inv)
+def _slope_range(lateral: float, depth: float, radius: float) -> wp.vec2:
+    """Slopes ``lateral / depth`` of the forward rays (``depth > 0``) from the camera centre that meet a circle of
+    ``radius`` at ``(lateral, depth)``, in the plane of one image axis and the viewing axis, lower first.
+
+    The rays that meet the circle span the angle ``atan2(lateral, depth) +- asin(radius / distance)``; a side beyond
+    +-90 degrees is unbounded (``-+NO_SLOPE``), both beyond the same side means no forward ray meets the circle
+    (returned as the empty range ``(NO_SLOPE, -NO_SLOPE)``). A circle about the camera centre bounds nothing. Unlike
+    tangent lines alone, this also bounds circles that reach behind the camera plane, such as the arm's links seen
+    from the wrist.
+    """
+    distance = wp.sqrt(lateral * lateral + depth * depth)
+    if distance <= 1.001 * radius:
+        return wp.vec2(-NO_SLOPE, NO_SLOPE)
+    centre = wp.atan2(lateral, depth)
+    half_width = wp.asin(radius / distance)
+    lo = centre - half_width
+    hi = centre + half_width
+    right_angle = 0.5 * wp.pi
+    if lo >= right_angle or hi <= -right_angle:
+        return wp.vec2(NO_SLOPE, -NO_SLOPE)
+    lower = -NO_SLOPE
+    upper = NO_SLOPE
+    if lo > -right_angle:
+        lower = wp.tan(lo)
+    if hi < right_angle:
+        upper = wp.tan(hi)
+    return wp.vec2(lower, upper)
 
 
 @wp.kernel(enable_backward=False)
@@ -214,23 +239,22 @@ def cull_views(
             near = depth - radius
             if depth + radius <= 0.0:
                 continue
-            # A sphere reaching (or, in float, nearly reaching) the camera plane can cover any pixel; otherwise
-            # bound its image per axis.
-            if depth > 1.001 * radius:
-                sx = _tangent_slopes(c[0], depth, radius)
-                sy = _tangent_slopes(c[1], depth, radius)
-                cx = 0.5 * float(width_in) - 0.5
-                cy = 0.5 * float(height_in) - 0.5
-                # One pixel of margin absorbs rounding; clamping in float keeps huge slopes finite as ints.
-                lim_x = float(width_in)
-                lim_y = float(height_in)
-                x0 = int(wp.clamp(wp.ceil(cx + focal_in * sx[0]) - 1.0, -1.0, lim_x))
-                x1 = int(wp.clamp(wp.floor(cx + focal_in * sx[1]) + 1.0, -1.0, lim_x))
-                y0 = int(wp.clamp(wp.ceil(cy - focal_in * sy[1]) - 1.0, -1.0, lim_y))
-                y1 = int(wp.clamp(wp.floor(cy - focal_in * sy[0]) + 1.0, -1.0, lim_y))
-                if x1 < 0 or y1 < 0 or x0 >= width_in or y0 >= height_in:
-                    continue
-                box = wp.vec4i(wp.max(x0, 0), wp.max(y0, 0), wp.min(x1, width_in - 1), wp.min(y1, height_in - 1))
+            sx = _slope_range(c[0], depth, radius)
+            sy = _slope_range(c[1], depth, radius)
+            if sx[0] > sx[1] or sy[0] > sy[1]:
+                continue
+            cx = 0.5 * float(width_in) - 0.5
+            cy = 0.5 * float(height_in) - 0.5
+            # One pixel of margin absorbs rounding; clamping in float keeps unbounded slopes finite as ints.
+            lim_x = float(width_in)
+            lim_y = float(height_in)
+            x0 = int(wp.clamp(wp.ceil(cx + focal_in * sx[0]) - 1.0, -1.0, lim_x))
+            x1 = int(wp.clamp(wp.floor(cx + focal_in * sx[1]) + 1.0, -1.0, lim_x))
+            y0 = int(wp.clamp(wp.ceil(cy - focal_in * sy[1]) - 1.0, -1.0, lim_y))
+            y1 = int(wp.clamp(wp.floor(cy - focal_in * sy[0]) + 1.0, -1.0, lim_y))
+            if x1 < 0 or y1 < 0 or x0 >= width_in or y0 >= height_in:
+                continue
+            box = wp.vec4i(wp.max(x0, 0), wp.max(y0, 0), wp.min(x1, width_in - 1), wp.min(y1, height_in - 1))
         # Insertion sort by near depth: a few dozen entries at most.
         j = count
         while j > 0 and view_near_out[view, j - 1] > near:

@@ -396,6 +396,57 @@ def test_pinhole_geometry_and_depth(rng: np.random.Generator, width: int, height
     assert np.abs(moved - move_px).max() <= 0.5, f"centroid moved {moved}, pinhole predicts {move_px}"
 
 
+@pytest.mark.parametrize(("width", "height", "fov_deg"), [(64, 64, 75.0), (96, 40, 120.0)])
+def test_spheres_reaching_behind_the_camera_are_not_culled(
+    rng: np.random.Generator, width: int, height: int, fov_deg: float
+):
+    """The per-view cull bounds spheres that straddle the camera plane (the arm's links seen from the wrist) and
+    culls those no forward ray meets: every pixel still shows the nearest sphere of a float64 brute-force cast."""
+    quat = rng.normal(size=4)
+    camera_pose = np.concatenate([rng.uniform(-1.0, 1.0, 3), quat / np.linalg.norm(quat)])
+    # Camera-frame centres mostly beside the camera, from 0.3 m behind its plane to 0.6 m in front of it.
+    count = 40
+    radius = rng.uniform(0.03, 0.3, count)
+    direction = rng.normal(size=(count, 3)) * [1.0, 1.0, 0.4]
+    direction /= np.linalg.norm(direction, axis=1, keepdims=True)
+    centers = direction * (radius + rng.uniform(0.01, 0.5, count))[:, None]
+    centers[:, 2] = np.clip(centers[:, 2], -0.6, 0.3)
+    keep = np.linalg.norm(centers, axis=1) > radius * 1.05
+    centers, radius = centers[keep], radius[keep]
+
+    builder = newton.ModelBuilder()
+    for center, r in zip(centers, radius, strict=True):
+        builder.add_shape_sphere(
+            -1, xform=wp.transform(wp.vec3(*_to_world(camera_pose, center)), wp.quat_identity()), radius=float(r)
+        )
+    model = builder.finalize(device=DEVICE)
+    camera = RayCastCamera(model, width, height, fov_deg)
+    poses = wp.array([wp.transform(*np.split(camera_pose, [3]))], dtype=wp.transform, device=DEVICE)
+    rgb = wp.empty((1, 3, height, width), dtype=wp.uint8, device=DEVICE)
+    ids = wp.full((1, height, width), -7, dtype=wp.int32, device=DEVICE)
+    camera.render(None, poses, rgb, shape_index_out=ids)
+    ours = ids.numpy()[0]
+
+    rays = _pixel_rays(width, height, camera.focal_px)
+    unit = rays / np.linalg.norm(rays, axis=-1, keepdims=True)
+    b = unit @ centers.T  # (H, W, spheres)
+    disc = b * b - (np.sum(centers * centers, axis=1) - radius * radius)
+    miss = 1.0e9
+    t = np.where(disc >= 0.0, b - np.sqrt(np.maximum(disc, 0.0)), miss)
+    t = np.where(t >= 0.0, t, miss)
+    order = np.sort(t, axis=-1)
+    expected = np.where(order[..., 0] < miss, np.argmin(t, axis=-1), -1)
+    # Leave out pixels where the answer hangs on float32 rounding: a ray grazing a sphere, or two hits tied.
+    grazing = np.any(np.abs(disc) < (0.02 * radius) ** 2, axis=-1)
+    tied = (order[..., 1] < miss) & (order[..., 1] - order[..., 0] < 1e-4)
+    clear = ~grazing & ~tied
+    assert clear.mean() > 0.8
+    np.testing.assert_array_equal(ours[clear], expected[clear])
+    # The case the test is for: spheres reaching behind the camera plane are in the image.
+    straddling = (centers[:, 2] + radius > 0.0) & (centers[:, 2] - radius < 0.0)
+    assert np.isin(expected[clear], np.nonzero(straddling)[0]).sum() > 0.02 * clear.size
+
+
 def test_static_model_without_bodies(rng: np.random.Generator):
     builder = newton.ModelBuilder()
     builder.add_shape_sphere(-1, radius=0.3, color=(1.0, 0.0, 0.0))
