@@ -170,7 +170,7 @@ def _slope_range(lateral: float, depth: float, radius: float) -> wp.vec2:
 
     The rays that meet the circle span the angle ``atan2(lateral, depth) +- asin(radius / distance)``; a side beyond
     +-90 degrees is unbounded (``-+NO_SLOPE``), both beyond the same side means no forward ray meets the circle
-    (returned as the empty range ``(NO_SLOPE, -NO_SLOPE)``). A circle about the camera centre bounds nothing. Unlike
+    (returned as the empty range ``(NO_SLOPE, -NO_SLOPE)``). A circle around the camera centre bounds nothing. Unlike
     tangent lines alone, this also bounds circles that reach behind the camera plane, such as the arm's links seen
     from the wrist.
     """
