@@ -15,7 +15,7 @@ import time
 import warp as wp
 
 from benchmarks.common import median_seconds, report
-from monopick.env import make_solver
+from monopick.physics import make_solver
 from monopick.scene import build_scene
 
 SUBSTEPS = 2

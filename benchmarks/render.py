@@ -23,7 +23,8 @@ from newton.sensors import SensorCamera
 
 from benchmarks.common import median_seconds
 from kernels import raycast
-from monopick.camera import RayCastCamera, look_at, tile_divides
+from monopick.camera import look_at
+from monopick.raycaster import RayCastCamera, tile_divides
 
 
 def standin_scene(

@@ -2,9 +2,10 @@
 
     python -m benchmarks.step_profile --device cuda --num-envs 4096
 
-Stages: ``ik`` (actions to joint targets), ``physics`` (substeps; a CUDA graph on a GPU), ``evaluate`` (reward and
-episode kernels), ``reset`` (reset kernel + forward kinematics), ``kinematics`` (pytorch-kinematics pose and
-Jacobian), ``gather`` (observation kernel), ``render`` (camera), ``check`` (action validation).
+Stages, in the order a step runs them: ``check`` (action validation), ``ik`` (actions to joint targets),
+``physics`` (substeps; a CUDA graph on a GPU), ``evaluate`` (reward and episode kernels), ``reset`` (reset kernel +
+forward kinematics), ``kinematics`` (pytorch-kinematics pose and Jacobian), ``gather`` (observation kernel),
+``render`` (camera); then the whole ``step``.
 """
 
 from __future__ import annotations
@@ -12,28 +13,22 @@ from __future__ import annotations
 import argparse
 
 import torch
-import warp as wp
 
 from benchmarks.common import median_seconds, report
 from monopick import EnvConfig, PickPlaceEnv
 
 
 def stages(env: PickPlaceEnv, actions: torch.Tensor) -> dict:
-    def physics() -> None:
-        if env._graph is not None:
-            wp.capture_launch(env._graph)
-        else:
-            env._simulate()
-
+    """The step's stages (the env's own stage methods, each timed alone) and the whole step."""
     return {
-        "check": lambda: env._check_actions(actions),
+        "check": lambda: env.check_actions(actions),
         "ik": lambda: env._apply_actions(actions),
-        "physics": physics,
+        "physics": env.physics.step,
         "evaluate": env._evaluate,
         "reset": env._reset_done_worlds,
-        "kinematics": lambda: env.kinematics.pose_and_jacobian(env.joint_q[:, 0:6]),
-        "gather": lambda: env._gather(env._wp["obs_state"]),
-        "render": lambda: env.camera.render(env.state, env._camera_poses, env._wp["obs_rgb"]),
+        "kinematics": env._kinematics,
+        "gather": env._gather,
+        "render": env._render,
         "step": lambda: env.step(actions),
     }
 

@@ -18,8 +18,8 @@ import torch
 
 from benchmarks.common import report
 from monopick import EnvConfig, PickPlaceEnv
-from monopick.rl.config import PPOConfig
-from monopick.rl.ppo import PPO
+from monopick.rl.config import TrainConfig
+from monopick.rl.learner import Learner
 from monopick.rl.runner import Runner
 
 
@@ -27,14 +27,16 @@ def measure(mode: str, network: str, mini_epochs: int, critic: str, args: argpar
     env = PickPlaceEnv(
         EnvConfig(num_envs=args.num_envs, device=args.device, image_size=args.image_size, validate_actions=False)
     )
-    cfg = PPOConfig(
-        obs_mode=mode,
-        network=network,
-        horizon=args.horizon,
-        mini_epochs=mini_epochs,
-        asymmetric_critic=critic == "asymmetric",
+    cfg = TrainConfig.from_flat(
+        dict(
+            obs_mode=mode,
+            network=network,
+            horizon=args.horizon,
+            mini_epochs=mini_epochs,
+            asymmetric_critic=critic == "asymmetric",
+        )
     )
-    runner = Runner(env, PPO.from_env(cfg, env))
+    runner = Runner(env, Learner.from_env(cfg, env))
     for _ in range(args.warmup):
         runner.train_iteration()
     times, collect, update = [], [], []
@@ -44,7 +46,7 @@ def measure(mode: str, network: str, mini_epochs: int, critic: str, args: argpar
         times.append(time.perf_counter() - start)
         collect.append(metrics["time/collect_s"])
         update.append(metrics["time/update_s"])
-    batch = args.num_envs * cfg.horizon
+    batch = args.num_envs * cfg.update.horizon
     return {
         "benchmark": "train_step",
         "card": env.wp_device.name,
@@ -53,8 +55,8 @@ def measure(mode: str, network: str, mini_epochs: int, critic: str, args: argpar
         "critic": critic if mode == "pixels" else "mlp",
         "num_envs": args.num_envs,
         "image_size": args.image_size,
-        "horizon": cfg.horizon,
-        "mini_epochs": cfg.mini_epochs,
+        "horizon": cfg.update.horizon,
+        "mini_epochs": cfg.update.mini_epochs,
         "collect_s": round(statistics.median(collect), 3),
         "update_s": round(statistics.median(update), 3),
         "env_steps_per_s": round(batch / statistics.median(times), 1),

@@ -3,16 +3,18 @@
 For world ``w`` with grip-site Jacobian ``J`` (6 x 6, linear rows first, base frame, from pytorch-kinematics) and
 action ``a`` (7 numbers, clipped to [-1, 1]):
 
-- twist ``x = a[0:6] * action_scale`` (m, rad per policy step), non-finite entries taken as 0;
+- twist ``x = a[0:6] * action_scale`` (m, rad per policy step), non-finite entries taken as 0 (and the step counted);
 - arm step ``dq = J^T (J J^T + damping^2 I)^-1 x``, each joint's step clipped to ``step_limit`` (its velocity limit
   times the policy period);
 - position targets ``q + dq`` and velocity targets ``dq / policy_dt`` for the arm's drives;
-- both fingers open to ``finger_open`` when ``a[6] >= 0``, else close to 0.
+- both fingers open to ``finger_open`` when ``a[6] >= 0``, else (NaN included) close to 0.
 
 The 6 x 6 system is solved by Cholesky in registers: a batched LAPACK call costs more than the whole solve here.
 """
 
 import warp as wp
+
+from .layout import ARM_DOFS, WorldLayout
 
 mat66 = wp.types.matrix(shape=(6, 6), dtype=float)
 vec6 = wp.types.vector(length=6, dtype=float)
@@ -57,8 +59,6 @@ class ControlParams:
     damping: float
     policy_dt: float
     finger_open: float
-    coords_per_world: int
-    dofs_per_world: int
 
 
 @wp.kernel
@@ -67,34 +67,40 @@ def actions_to_targets(
     jacobian_in: wp.array3d(dtype=float),
     joint_q_in: wp.array(dtype=float),
     params: ControlParams,
+    layout: WorldLayout,
+    nonfinite_inout: wp.array(dtype=wp.int32),
     joint_target_q_out: wp.array(dtype=float),
     joint_target_qd_out: wp.array(dtype=float),
 ):
-    """``actions_in`` (N, 7), ``jacobian_in`` (N, 6, 6); joint arrays are Newton's flat per-model arrays, whose first
-    8 coordinates / dofs in every world are the 6 arm joints then the 2 fingers."""
+    """``actions_in`` (N, 7), ``jacobian_in`` (N, 6, 6) at ``joint_q_in``; joint arrays are Newton's flat per-model
+    arrays, indexed through ``layout``. ``nonfinite_inout`` (N,) counts the steps whose actions held NaN or inf."""
     world = wp.tid()
     jac = mat66()
     twist = vec6()
+    finite = wp.isfinite(actions_in[world, 6])
     for i in range(6):
         a = actions_in[world, i]
-        if not wp.isfinite(a):  # the env checks on the host unless told not to; never feed NaN to the drives
+        if not wp.isfinite(a):  # never feed NaN to the drives: the entry acts as 0, and the step is counted
             a = 0.0
+            finite = False
         twist[i] = wp.clamp(a, -1.0, 1.0) * params.action_scale[i]
-        for j in range(6):
+        for j in range(ARM_DOFS):
             jac[i, j] = jacobian_in[world, i, j]
     jjt = jac * wp.transpose(jac)
     for i in range(6):
         jjt[i, i] = jjt[i, i] + params.damping * params.damping
     step = wp.transpose(jac) * solve_spd6(jjt, twist)
 
-    coord0 = world * params.coords_per_world
-    dof0 = world * params.dofs_per_world
-    for j in range(6):
+    coord0 = world * layout.coords_per_world
+    dof0 = world * layout.dofs_per_world
+    for j in range(ARM_DOFS):
         dq = wp.clamp(step[j], -params.step_limit[j], params.step_limit[j])
-        joint_target_q_out[coord0 + j] = joint_q_in[coord0 + j] + dq
-        joint_target_qd_out[dof0 + j] = dq / params.policy_dt
+        joint_target_q_out[coord0 + layout.arm_first + j] = joint_q_in[coord0 + layout.arm_first + j] + dq
+        joint_target_qd_out[dof0 + layout.arm_first + j] = dq / params.policy_dt
+    if not finite:
+        nonfinite_inout[world] = nonfinite_inout[world] + 1
     opening = float(0.0)
     if actions_in[world, 6] >= 0.0:
         opening = params.finger_open
-    joint_target_q_out[coord0 + 6] = opening
-    joint_target_q_out[coord0 + 7] = opening
+    joint_target_q_out[coord0 + layout.finger_left] = opening
+    joint_target_q_out[coord0 + layout.finger_right] = opening

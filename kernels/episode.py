@@ -17,6 +17,8 @@ it is truncated and counted in ``physics_resets``.
 
 import warp as wp
 
+from .layout import WorldLayout, body_position
+from .observe import write_state
 from .reward import RewardParams, stack_pose_reached
 
 
@@ -32,39 +34,59 @@ class EpisodeParams:
     max_steps: int
 
 
+@wp.struct
+class EpisodeCounters:
+    """Per-world bookkeeping that persists across steps, each (N,); the reset kernel restarts it."""
+
+    steps: wp.array(dtype=wp.int32)
+    """Policy steps taken in the current episode."""
+    return_sum: wp.array(dtype=float)
+    """Reward summed over the current episode."""
+    grasped: wp.array(dtype=wp.bool)
+    lifted_aligned: wp.array(dtype=wp.bool)
+    stacked: wp.array(dtype=wp.bool)
+    episode_count: wp.array(dtype=wp.int32)
+    """Episodes begun in this world (it numbers the reset's random stream)."""
+    physics_resets: wp.array(dtype=wp.int32)
+    """Episodes of this world ended by blown-up physics, over the env's life."""
+
+
+@wp.struct
+class StepReport:
+    """What one step reports per world, each (N,) unless said. For a world whose episode ends now, the episode
+    entries describe the finished episode."""
+
+    terminated: wp.array(dtype=wp.bool)
+    truncated: wp.array(dtype=wp.bool)
+    done: wp.array(dtype=wp.bool)
+    """``terminated or truncated``: the reset kernel resets these worlds."""
+    episode_steps: wp.array(dtype=wp.int32)
+    episode_return: wp.array(dtype=float)
+    grasped: wp.array(dtype=wp.bool)
+    lifted_aligned: wp.array(dtype=wp.bool)
+    stacked: wp.array(dtype=wp.bool)
+    final_state: wp.array2d(dtype=float)
+    """(N, STATE_DIM) privileged state after this step's physics, before any reset."""
+
+
 @wp.kernel
 def update_episodes(
     body_q_in: wp.array(dtype=wp.transform),
     body_qd_in: wp.array(dtype=wp.spatial_vector),
+    joint_q_in: wp.array(dtype=float),
     reward_in: wp.array(dtype=float),
-    bodies_per_world: int,
-    white_body: int,
-    purple_body: int,
-    grip_body: int,
+    layout: WorldLayout,
     reward_params: RewardParams,
     params: EpisodeParams,
-    steps_inout: wp.array(dtype=wp.int32),
-    return_inout: wp.array(dtype=float),
-    grasped_inout: wp.array(dtype=wp.bool),
-    lifted_aligned_inout: wp.array(dtype=wp.bool),
-    stacked_inout: wp.array(dtype=wp.bool),
-    physics_resets_inout: wp.array(dtype=wp.int32),
-    terminated_out: wp.array(dtype=wp.bool),
-    truncated_out: wp.array(dtype=wp.bool),
-    done_out: wp.array(dtype=wp.bool),
-    episode_steps_out: wp.array(dtype=wp.int32),
-    episode_return_out: wp.array(dtype=float),
-    grasped_out: wp.array(dtype=wp.bool),
-    lifted_aligned_out: wp.array(dtype=wp.bool),
-    stacked_out: wp.array(dtype=wp.bool),
+    counters_inout: EpisodeCounters,
+    report_out: StepReport,
 ):
-    """Advance each world's episode by one step. ``*_inout`` persist across steps; ``*_out`` are this step's report
-    (for a world that finishes now they describe the finished episode). All arrays have shape (N,)."""
+    """Advance each world's episode by one step (one thread per world)."""
     world = wp.tid()
-    base = world * bodies_per_world
+    base = world * layout.bodies_per_world
 
     healthy = bool(True)
-    for b in range(bodies_per_world):
+    for b in range(layout.bodies_per_world):
         x = body_q_in[base + b]
         v = body_qd_in[base + b]
         p = wp.transform_get_translation(x)
@@ -74,9 +96,9 @@ def update_episodes(
         ):
             healthy = False
 
-    p_a = wp.transform_get_translation(body_q_in[base + white_body])
-    p_b = wp.transform_get_translation(body_q_in[base + purple_body])
-    p_e = wp.transform_get_translation(body_q_in[base + grip_body])
+    p_a = body_position(body_q_in, world, layout.white_body, layout)
+    p_b = body_position(body_q_in, world, layout.purple_body, layout)
+    p_e = body_position(body_q_in, world, layout.grip_body, layout)
     rp = reward_params
     d_ae = wp.length(p_a - p_e)
     white_bottom = p_a[2] - 0.5 * rp.white_size - rp.table_z
@@ -90,28 +112,30 @@ def update_episodes(
     purple_on_table = wp.abs(p_b[2] - rp.table_z - 0.5 * rp.purple_size) < rp.stack_z_tol
     success = stack_pose_reached(p_a, p_b, rp) and d_ae > params.release_distance and purple_on_table
 
-    grasped = grasped_inout[world] or held
-    lifted_aligned = lifted_aligned_inout[world] or (held and aligned)
-    stacked = stacked_inout[world] or success
-    steps = steps_inout[world] + 1
-    ret = return_inout[world] + reward_in[world]
+    c = counters_inout
+    grasped = c.grasped[world] or held
+    lifted_aligned = c.lifted_aligned[world] or (held and aligned)
+    stacked = c.stacked[world] or success
+    steps = c.steps[world] + 1
+    ret = c.return_sum[world] + reward_in[world]
 
     terminated = success and healthy
     truncated = (not terminated) and (steps >= params.max_steps or not healthy)
     if not healthy:
-        physics_resets_inout[world] = physics_resets_inout[world] + 1
+        c.physics_resets[world] = c.physics_resets[world] + 1
+    c.steps[world] = steps
+    c.return_sum[world] = ret
+    c.grasped[world] = grasped
+    c.lifted_aligned[world] = lifted_aligned
+    c.stacked[world] = stacked
 
-    terminated_out[world] = terminated
-    truncated_out[world] = truncated
-    done_out[world] = terminated or truncated
-    episode_steps_out[world] = steps
-    episode_return_out[world] = ret
-    grasped_out[world] = grasped
-    lifted_aligned_out[world] = lifted_aligned
-    stacked_out[world] = stacked
-
-    steps_inout[world] = steps
-    return_inout[world] = ret
-    grasped_inout[world] = grasped
-    lifted_aligned_inout[world] = lifted_aligned
-    stacked_inout[world] = stacked
+    r = report_out
+    r.terminated[world] = terminated
+    r.truncated[world] = truncated
+    r.done[world] = terminated or truncated
+    r.episode_steps[world] = steps
+    r.episode_return[world] = ret
+    r.grasped[world] = grasped
+    r.lifted_aligned[world] = lifted_aligned
+    r.stacked[world] = stacked
+    write_state(world, body_q_in, joint_q_in, layout, r.final_state)

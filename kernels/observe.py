@@ -16,6 +16,8 @@ quaternions x, y, z, w; finger openings in m):
 
 import warp as wp
 
+from .layout import WorldLayout
+
 STATE_DIM = 23
 STATE_SLICES = {
     "white_pos": slice(0, 3),
@@ -29,37 +31,42 @@ STATE_SLICES = {
 
 
 @wp.func
-def write_pose(row: int, col: int, x: wp.transform, state_out: wp.array2d(dtype=float)):
+def write_pose(world: int, col: int, x: wp.transform, state_out: wp.array2d(dtype=float)):
     p = wp.transform_get_translation(x)
     q = wp.transform_get_rotation(x)
     for i in range(3):
-        state_out[row, col + i] = p[i]
+        state_out[world, col + i] = p[i]
     for i in range(4):
-        state_out[row, col + 3 + i] = q[i]
+        state_out[world, col + 3 + i] = q[i]
+
+
+@wp.func
+def write_state(
+    world: int,
+    body_q_in: wp.array(dtype=wp.transform),
+    joint_q_in: wp.array(dtype=float),
+    layout: WorldLayout,
+    state_out: wp.array2d(dtype=float),
+):
+    """Row ``world`` of the privileged state (N, STATE_DIM), laid out as the module doc says."""
+    base = world * layout.bodies_per_world
+    write_pose(world, 0, body_q_in[base + layout.white_body], state_out)
+    write_pose(world, 7, body_q_in[base + layout.purple_body], state_out)
+    write_pose(world, 14, body_q_in[base + layout.grip_body], state_out)
+    coord0 = world * layout.coords_per_world
+    state_out[world, 21] = joint_q_in[coord0 + layout.finger_left]
+    state_out[world, 22] = joint_q_in[coord0 + layout.finger_right]
 
 
 @wp.kernel
 def gather_observations(
     body_q_in: wp.array(dtype=wp.transform),
     joint_q_in: wp.array(dtype=float),
-    bodies_per_world: int,
-    coords_per_world: int,
-    white_body: int,
-    purple_body: int,
-    grip_body: int,
-    camera_body: int,
-    finger_coord_0: int,
-    finger_coord_1: int,
+    layout: WorldLayout,
     state_out: wp.array2d(dtype=float),
     camera_pose_out: wp.array(dtype=wp.transform),
 ):
     """Fill ``state_out`` (N, STATE_DIM) and the camera poses (N,) in the world frame."""
     world = wp.tid()
-    base = world * bodies_per_world
-    write_pose(world, 0, body_q_in[base + white_body], state_out)
-    write_pose(world, 7, body_q_in[base + purple_body], state_out)
-    write_pose(world, 14, body_q_in[base + grip_body], state_out)
-    coord0 = world * coords_per_world
-    state_out[world, 21] = joint_q_in[coord0 + finger_coord_0]
-    state_out[world, 22] = joint_q_in[coord0 + finger_coord_1]
-    camera_pose_out[world] = body_q_in[base + camera_body]
+    write_state(world, body_q_in, joint_q_in, layout, state_out)
+    camera_pose_out[world] = body_q_in[world * layout.bodies_per_world + layout.camera_body]

@@ -11,6 +11,9 @@ a run is reproducible from its seed whatever order the worlds finish in.
 
 import warp as wp
 
+from .episode import EpisodeCounters
+from .layout import ARM_DOFS, WorldLayout
+
 
 @wp.struct
 class ResetParams:
@@ -25,11 +28,6 @@ class ResetParams:
     white_size: float
     purple_size: float
     joint_noise: float
-    coords_per_world: int
-    dofs_per_world: int
-    white_coord: int
-    purple_coord: int
-    robot_dofs: int
     seed: int
 
 
@@ -50,38 +48,43 @@ def reset_worlds(
     done_in: wp.array(dtype=wp.bool),
     default_robot_q_in: wp.array(dtype=float),
     params: ResetParams,
-    episode_count_inout: wp.array(dtype=wp.int32),
+    layout: WorldLayout,
+    counters_inout: EpisodeCounters,
+    first_out: wp.array(dtype=wp.bool),
     joint_q_out: wp.array(dtype=float),
     joint_qd_out: wp.array(dtype=float),
-    joint_target_out: wp.array(dtype=float),
-    joint_target_velocity_out: wp.array(dtype=float),
-    steps_out: wp.array(dtype=wp.int32),
-    return_out: wp.array(dtype=float),
-    grasped_out: wp.array(dtype=wp.bool),
-    lifted_aligned_out: wp.array(dtype=wp.bool),
-    stacked_out: wp.array(dtype=wp.bool),
+    joint_target_q_out: wp.array(dtype=float),
+    joint_target_qd_out: wp.array(dtype=float),
 ):
-    """Reset every world with ``done_in[world]``; others are left untouched. ``joint_*`` arrays are the model's flat
-    arrays (coords / dofs of all worlds); the episode arrays have shape (N,)."""
+    """Reset every world with ``done_in[world]``; others are left untouched but for ``first_out`` (N,), which says
+    which worlds begin an episode now. ``default_robot_q_in`` holds the ARM_DOFS arm angles then the left and the
+    right finger; ``joint_*`` arrays are the model's flat arrays (coords / dofs of all worlds), indexed through
+    ``layout``."""
     world = wp.tid()
+    first_out[world] = done_in[world]
     if not done_in[world]:
         return
     n = done_in.shape[0]
-    episode = episode_count_inout[world]
-    episode_count_inout[world] = episode + 1
+    c = counters_inout
+    episode = c.episode_count[world]
+    c.episode_count[world] = episode + 1
     rng = wp.rand_init(params.seed, world + n * episode)
 
-    coord0 = world * params.coords_per_world
-    dof0 = world * params.dofs_per_world
-    for j in range(params.robot_dofs):
-        q = default_robot_q_in[j]
-        if j < 6:
-            q = q + params.joint_noise * wp.randf(rng, -1.0, 1.0)
-        joint_q_out[coord0 + j] = q
-        joint_target_out[coord0 + j] = q
-    for j in range(params.dofs_per_world):
+    coord0 = world * layout.coords_per_world
+    dof0 = world * layout.dofs_per_world
+    for j in range(ARM_DOFS):
+        q = default_robot_q_in[j] + params.joint_noise * wp.randf(rng, -1.0, 1.0)
+        joint_q_out[coord0 + layout.arm_first + j] = q
+        joint_target_q_out[coord0 + layout.arm_first + j] = q
+    for finger in range(2):
+        coord = coord0 + layout.finger_left
+        if finger == 1:
+            coord = coord0 + layout.finger_right
+        joint_q_out[coord] = default_robot_q_in[ARM_DOFS + finger]
+        joint_target_q_out[coord] = default_robot_q_in[ARM_DOFS + finger]
+    for j in range(layout.dofs_per_world):
         joint_qd_out[dof0 + j] = 0.0
-        joint_target_velocity_out[dof0 + j] = 0.0
+        joint_target_qd_out[dof0 + j] = 0.0
 
     r = params.xy_range
     px = params.table_x + wp.randf(rng, -r, r)
@@ -102,7 +105,7 @@ def reset_worlds(
         wy = py + params.min_separation * direction[1]
 
     place_cube(
-        coord0 + params.white_coord,
+        coord0 + layout.white_coord,
         wx,
         wy,
         params.table_z + 0.5 * params.white_size,
@@ -110,7 +113,7 @@ def reset_worlds(
         joint_q_out,
     )
     place_cube(
-        coord0 + params.purple_coord,
+        coord0 + layout.purple_coord,
         px,
         py,
         params.table_z + 0.5 * params.purple_size,
@@ -118,11 +121,11 @@ def reset_worlds(
         joint_q_out,
     )
 
-    steps_out[world] = 0
-    return_out[world] = 0.0
-    grasped_out[world] = False
-    lifted_aligned_out[world] = False
-    stacked_out[world] = False
+    c.steps[world] = 0
+    c.return_sum[world] = 0.0
+    c.grasped[world] = False
+    c.lifted_aligned[world] = False
+    c.stacked[world] = False
 
 
 @wp.kernel

@@ -17,6 +17,8 @@ The paper writes the align target as ``z_a - z_b + (S_a + S_b)/2``; the white cu
 
 import warp as wp
 
+from .layout import WorldLayout, body_position
+
 
 @wp.struct
 class RewardParams:
@@ -36,6 +38,17 @@ class RewardParams:
     w_sta: float
 
 
+@wp.struct
+class RewardTerms:
+    """The reward kernel's outputs, each float32 (N,)."""
+
+    reward: wp.array(dtype=float)
+    r_dis: wp.array(dtype=float)
+    r_lif: wp.array(dtype=float)
+    r_ali: wp.array(dtype=float)
+    r_sta: wp.array(dtype=float)
+
+
 @wp.func
 def lift_fraction(p_a: wp.vec3, p: RewardParams) -> float:
     """Height of the white cube's bottom above the table in purple-cube sides, clipped to [0, lift_clip]."""
@@ -51,31 +64,9 @@ def stack_pose_reached(p_a: wp.vec3, p_b: wp.vec3, p: RewardParams) -> bool:
     return wp.sqrt(dx * dx + dy * dy) < p.stack_xy_tol and wp.abs(z_err) < p.stack_z_tol
 
 
-@wp.kernel
-def compute_reward(
-    body_q_in: wp.array(dtype=wp.transform),
-    bodies_per_world: int,
-    white_body: int,
-    purple_body: int,
-    left_tip_body: int,
-    right_tip_body: int,
-    grip_body: int,
-    params: RewardParams,
-    r_dis_out: wp.array(dtype=float),
-    r_lif_out: wp.array(dtype=float),
-    r_ali_out: wp.array(dtype=float),
-    r_sta_out: wp.array(dtype=float),
-    reward_out: wp.array(dtype=float),
-):
-    """Reward terms per world, shapes (N,). Body indices are local to a world."""
-    world = wp.tid()
-    base = world * bodies_per_world
-    p_a = wp.transform_get_translation(body_q_in[base + white_body])
-    p_b = wp.transform_get_translation(body_q_in[base + purple_body])
-    p_c = wp.transform_get_translation(body_q_in[base + left_tip_body])
-    p_d = wp.transform_get_translation(body_q_in[base + right_tip_body])
-    p_e = wp.transform_get_translation(body_q_in[base + grip_body])
-
+@wp.func
+def algorithm3(p_a: wp.vec3, p_b: wp.vec3, p_c: wp.vec3, p_d: wp.vec3, p_e: wp.vec3, params: RewardParams) -> wp.vec4:
+    """The terms ``(r_dis, r_lif, r_ali, r_sta)`` of the module doc for the points a .. e."""
     d_ae = wp.length(p_a - p_e)
     r_dis = 1.0 - wp.tanh(params.alpha * (wp.length(p_a - p_c) + wp.length(p_a - p_d) + 3.0 * d_ae))
     lifted = lift_fraction(p_a, params)
@@ -88,9 +79,34 @@ def compute_reward(
     if stack_pose_reached(p_a, p_b, params):
         r_sta = wp.clamp(d_ae, 0.0, 1.0)
     r_dis = wp.max(r_dis, r_sta)
+    return wp.vec4(r_dis, lifted, r_ali, r_sta)
 
-    r_dis_out[world] = r_dis
-    r_lif_out[world] = lifted
-    r_ali_out[world] = r_ali
-    r_sta_out[world] = r_sta
-    reward_out[world] = params.w_dis * r_dis + params.w_lif * lifted + params.w_ali * r_ali + params.w_sta * r_sta
+
+@wp.func
+def weighted_reward(terms: wp.vec4, params: RewardParams) -> float:
+    """``R = w_dis r_dis + w_lif r_lif + w_ali r_ali + w_sta r_sta``."""
+    return params.w_dis * terms[0] + params.w_lif * terms[1] + params.w_ali * terms[2] + params.w_sta * terms[3]
+
+
+@wp.kernel
+def compute_reward(
+    body_q_in: wp.array(dtype=wp.transform),
+    layout: WorldLayout,
+    params: RewardParams,
+    terms_out: RewardTerms,
+):
+    """Reward terms of every world from the body poses (one thread per world)."""
+    world = wp.tid()
+    terms = algorithm3(
+        body_position(body_q_in, world, layout.white_body, layout),
+        body_position(body_q_in, world, layout.purple_body, layout),
+        body_position(body_q_in, world, layout.left_tip_body, layout),
+        body_position(body_q_in, world, layout.right_tip_body, layout),
+        body_position(body_q_in, world, layout.grip_body, layout),
+        params,
+    )
+    terms_out.r_dis[world] = terms[0]
+    terms_out.r_lif[world] = terms[1]
+    terms_out.r_ali[world] = terms[2]
+    terms_out.r_sta[world] = terms[3]
+    terms_out.reward[world] = weighted_reward(terms, params)

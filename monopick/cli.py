@@ -9,8 +9,10 @@ import time
 from pathlib import Path
 
 import torch
+import warp as wp
 from tqdm import tqdm
 
+from .cli_args import in_flag_words, non_negative_int, positive_int
 from .config import EnvConfig
 from .env import PickPlaceEnv
 from .evaluate import PAPER_ROWS, FailureRecorder, markdown_table, run_episodes
@@ -148,15 +150,16 @@ def run_export_onnx(args: argparse.Namespace) -> None:
 
 def _add_env_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--device", default=None, help="cpu, cuda or cuda:K (default: a GPU if there is one)")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=int, default=0, help="seed of the cube placements and random policies")
     parser.add_argument(
         "--image-size",
         type=int,
         default=None,
         help=f"camera image side [px] (default: a checkpoint's own, else {DEFAULT_IMAGE_SIZE})",
     )
-    parser.add_argument("--renderer", default="warp", choices=("warp", "newton"))
+    parser.add_argument("--renderer", default="warp", choices=("warp", "newton"), help="camera back end")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--verbose", action="store_true", help="also print Warp's kernel-module load messages")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -165,24 +168,28 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_parser("train", help="PPO training (see monopick train --help)", add_help=False)
     demo = sub.add_parser("demo", help="run one episode per env with a built-in policy, count successes, save mosaics")
     demo.add_argument("--policy", choices=BUILT_IN, default="expert")
-    demo.add_argument("--num-envs", type=int, default=16)
+    demo.add_argument("--num-envs", type=positive_int, default=16, help="parallel envs, one episode each")
     _add_env_arguments(demo)
-    demo.add_argument("--episode-length", type=int, default=300)
-    demo.add_argument("--watch", type=int, default=0, metavar="EVERY", help="also write the mosaic every EVERY steps")
+    demo.add_argument("--episode-length", type=positive_int, default=300, help="time limit [policy steps]")
+    demo.add_argument(
+        "--watch", type=non_negative_int, default=0, metavar="EVERY", help="also write the mosaic every EVERY steps"
+    )
     demo.add_argument("--out", default="runs/demo", help="folder for the PNG mosaics")
-    demo.add_argument("--png-scale", type=int, default=2, help="upscale factor of the written mosaics")
+    demo.add_argument("--png-scale", type=positive_int, default=2, help="upscale factor of the written mosaics")
     demo.add_argument("--json", action="store_true", help="print the summary as one JSON line")
     evaluate = sub.add_parser("eval", help="the paper's Table 1: grasp / lift & align / stack over N fresh episodes")
     evaluate.add_argument("--policy", action="append", help=f"one of {BUILT_IN} or a checkpoint path; repeatable")
     evaluate.add_argument(
         "--pretrained", action="store_true", help="evaluate the expert and the shipped state and pixel policies"
     )
-    evaluate.add_argument("--episodes", type=int, default=150)
-    evaluate.add_argument("--num-envs", type=int, default=None, help="parallel envs (default: min(episodes, 256))")
+    evaluate.add_argument("--episodes", type=positive_int, default=150, help="fresh episodes per policy")
+    evaluate.add_argument(
+        "--num-envs", type=positive_int, default=None, help="parallel envs (default: min(episodes, 256))"
+    )
     evaluate.add_argument("--out", default="runs/eval", help="folder for table.md and table.json")
     evaluate.add_argument(
         "--record-failures",
-        type=int,
+        type=non_negative_int,
         default=3,
         metavar="K",
         help="save the first K failures of each cause as GIFs under OUT/failures (0: none)",
@@ -191,7 +198,7 @@ def build_parser() -> argparse.ArgumentParser:
     usd = sub.add_parser("export-usd", help="write the scene (and a recorded rollout) as USD with physics schemas")
     usd.add_argument("--out", required=True, help="output file: .usda (text) or .usd / .usdc (binary)")
     usd.add_argument("--policy", default=None, help=f"record a rollout of this policy ({BUILT_IN} or a checkpoint)")
-    usd.add_argument("--steps", type=int, default=300, help="policy steps to record")
+    usd.add_argument("--steps", type=positive_int, default=300, help="policy steps to record")
     usd.add_argument("--worlds", default="0", help="comma-separated world indices to write, e.g. 0,1,2")
     _add_env_arguments(usd)
     onnx = sub.add_parser("export-onnx", help="export a trained policy's actor to ONNX")
@@ -203,6 +210,7 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument(
         "--metrics", nargs="+", default=["stack_rate", "actor_loss"], help="metrics.csv columns, one panel each"
     )
+    parser.commands = sub.choices  # name -> its parser, for error messages in its flags' words
     return parser
 
 
@@ -212,7 +220,12 @@ def main(argv: list[str] | None = None) -> int:
         from .train import main as train_main
 
         return train_main(argv[1:])
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as stop:  # argparse answered --help, or refused a flag and said why
+        return int(stop.code or 0)
+    wp.config.log_level = wp.LOG_INFO if getattr(args, "verbose", False) else wp.LOG_WARNING
     try:
         if args.command == "eval":
             run_eval(args)
@@ -230,7 +243,10 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         summary = run_demo(args)
     except (ValueError, TypeError, FileNotFoundError) as error:
-        print(f"monopick: error: {error}", file=sys.stderr)
+        print(
+            f"monopick {args.command}: error: {in_flag_words(str(error), parser.commands[args.command])}",
+            file=sys.stderr,
+        )
         return 2
     if args.json:
         print(json.dumps(summary))

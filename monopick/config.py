@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import warp as wp
 
-from .render import RENDERERS
+from .camera import RENDERERS
 from .scene import SceneSpec
 
 MAX_IMAGE_SIZE = 1024
@@ -34,8 +34,9 @@ class EnvConfig:
     shadows: bool = False
     """Hard shadows in the ``"warp"`` renderer."""
     validate_actions: bool = True
-    """Raise on NaN / inf actions before simulating. Costs one device-to-host sync per step; with False, non-finite
-    entries act as 0 (the arm holds still) and training loops keep the GPU queue full."""
+    """Raise on NaN / inf actions (on the CPU before simulating them, on a GPU a few steps later, without a host
+    sync: :mod:`monopick.action_check`). Either way non-finite entries act as 0 (the arm holds still) and are
+    counted in ``info["nonfinite_actions"]``."""
     episode_length: int = 300
     """Time limit in policy steps."""
     policy_dt: float = 1.0 / 60.0

@@ -29,11 +29,10 @@ import warp as wp
 from PIL import Image
 from tqdm import tqdm
 
-from .camera import look_at
+from .camera import look_at, make_camera
 from .env import PickPlaceEnv
 from .kernels.observe import STATE_SLICES
 from .policy import Policy
-from .render import make_camera
 
 FAILURE_CAUSES = ("never_grasped", "purple_knocked_off", "dropped", "rolled_off", "timed_out")
 PAPER_ROWS = (

@@ -1,9 +1,10 @@
 """A scripted pick-and-stack expert: the proof that physics, controller and success flags work, and the teacher
 that DAgger distils into the eye-in-hand policy.
 
-It reads only ``obs["state"]`` and answers in the policy's action space. It keeps no memory: every decision is a
-function of the current state (besides the finger yaw chosen at the episode's first step, a function of the scene),
-so a student that imitates it never meets two answers for one observation. Per env, the first rule that holds wins:
+It reads ``obs["state"]`` (and ``obs["first"]``) and answers in the policy's action space. Its one memory is the
+finger yaw it latches at each episode's first step (from the hand's yaw then, a function of the scene, not of the
+episode so far); every other decision is a function of the current state, so a student that imitates it meets one
+answer per observation and scene. Per env, the first rule that holds wins:
 
 ========== ===================================================== ============================== ========
 situation  test on the state                                     target of the grip site        gripper
@@ -118,7 +119,7 @@ class ScriptedExpert:
         # Fingers across the white cube: its yaw plus the multiple of 90 deg nearest the finger axis the hand had at
         # the episode's first step (a function of the scene, unlike the current hand's yaw).
         current_yaw = torch.atan2(grip_rot[:, 1, 1], grip_rot[:, 0, 1])
-        self.reference_yaw = torch.where(self.env.episode_step == 0, current_yaw, self.reference_yaw)
+        self.reference_yaw = torch.where(obs["first"], current_yaw, self.reference_yaw)
         cube_yaw = yaw_of(state[:, s["white_quat"]])
         quarter = math.pi / 2
         across = cube_yaw + quarter * torch.round((self.reference_yaw - cube_yaw) / quarter)

@@ -37,7 +37,7 @@ def load_actor(path: str | Path) -> tuple[ActorGraph, dict[str, torch.Tensor]]:
     from .policy import load_actor_critic
 
     model, cfg, size = load_actor_critic(path)
-    graph = ActorGraph(model)
+    graph = ActorGraph(model).eval()
     examples = {
         "rgb": torch.randint(0, 256, (2, 3 * cfg.frame_stack, size, size), dtype=torch.uint8),
         "cpe": torch.randn(2, 3),

@@ -15,7 +15,9 @@ from .env import ACTION_DIM, PickPlaceEnv
 from .expert import ScriptedExpert
 from .frames import FrameHistory
 from .kernels.observe import STATE_DIM
-from .rl.config import PPOConfig
+from .rl.config import ModelConfig
+from .rl.networks import ActorCritic
+from .training.checkpoints import POLICY_FORMAT, learner_config, load_checkpoint, network_weights
 
 Policy = Callable[[dict[str, torch.Tensor]], torch.Tensor]
 BUILT_IN = ("expert", "random", "zero")
@@ -42,23 +44,20 @@ def trained_image_size(name: str | None) -> int | None:
     return load_actor_critic(name)[2]
 
 
-def load_actor_critic(path: str | Path) -> tuple[torch.nn.Module, PPOConfig, int]:
+def load_actor_critic(path: str | Path) -> tuple[ActorCritic, ModelConfig, int]:
     """The networks of a ``policy.pt`` or ``checkpoint.pt`` written by ``monopick train``, on the CPU in eval mode,
-    with their PPO config and the image size they were trained on."""
-    from .rl.networks import ActorCritic
-    from .train import POLICY_FORMAT, load_checkpoint, network_weights
-
+    with their model config and the image size they were trained on."""
     data = load_checkpoint(path, kind=POLICY_FORMAT)
-    ppo_cfg = PPOConfig(**data["ppo_config"])
+    cfg = learner_config(data).model
     image_size = data["env_config"]["image_size"]
     model = ActorCritic(
-        ppo_cfg, ACTION_DIM, image_size=image_size if ppo_cfg.obs_mode == "pixels" else None, state_dim=STATE_DIM
+        cfg, ACTION_DIM, image_size=image_size if cfg.obs_mode == "pixels" else None, state_dim=STATE_DIM
     )
     try:
         model.load_state_dict(network_weights(data))
     except RuntimeError as error:
-        raise ValueError(f"{path} does not fit a {ppo_cfg.obs_mode} policy of this env: {error}") from error
-    return model.eval(), ppo_cfg, image_size
+        raise ValueError(f"{path} does not fit a {cfg.obs_mode} policy of this env: {error}") from error
+    return model.eval(), cfg, image_size
 
 
 def load_trained(path: str | Path, env: PickPlaceEnv) -> Policy:
@@ -67,21 +66,19 @@ def load_trained(path: str | Path, env: PickPlaceEnv) -> Policy:
     Raises ``ValueError`` naming both sides when the checkpoint was trained for another observation mode or image
     size than ``env`` provides.
     """
-    model, ppo_cfg, trained_size = load_actor_critic(path)
-    if ppo_cfg.obs_mode == "pixels" and trained_size != env.image_size:
+    model, cfg, trained_size = load_actor_critic(path)
+    if cfg.obs_mode == "pixels" and trained_size != env.image_size:
         raise ValueError(
-            f"{path} was trained on {trained_size}x{trained_size} images ({ppo_cfg.obs_mode} mode); "
+            f"{path} was trained on {trained_size}x{trained_size} images ({cfg.obs_mode} mode); "
             f"this env renders {env.image_size}x{env.image_size}: pass --image-size {trained_size}"
         )
     model = model.to(env.device)
-    history = None
-    if ppo_cfg.frame_stack > 1:
-        history = FrameHistory(ppo_cfg.frame_stack, env.obs["rgb"], ppo_cfg.frame_stride)
+    history = FrameHistory(cfg.frame_stack, env.obs["rgb"], cfg.frame_stride) if cfg.frame_stack > 1 else None
 
     @torch.no_grad()
     def act(obs: dict[str, torch.Tensor]) -> torch.Tensor:
         if history is not None:
-            obs = dict(obs, rgb=history.push(obs["rgb"], env.episode_step == 0))
+            obs = history.stack(obs)
         return model.actor_mean(model.normalize_obs(obs)).clamp(-1.0, 1.0)
 
     return act

@@ -23,6 +23,8 @@ import numpy as np
 import warp as wp
 from newton.solvers import SolverMuJoCo
 
+from .kernels.layout import ARM_DOFS, WorldLayout
+
 ROBOT_URDF = "ur10_franka_hand.urdf"
 """File name of the robot description inside :mod:`monopick.scenes`."""
 
@@ -101,7 +103,8 @@ class SceneIndex:
     """Per-world layout of the finalized model: local indices, identical in every world.
 
     Body ``b`` of world ``w`` is global body ``w * bodies_per_world + b``; the same holds for joint coordinates
-    (``coords_per_world``) and joint dofs (``dofs_per_world``).
+    (``coords_per_world``) and joint dofs (``dofs_per_world``). The robot's joints have one coordinate per dof, so
+    ``arm_dofs`` and ``finger_dofs`` index both; :meth:`layout` is the same for the kernels.
     """
 
     bodies_per_world: int
@@ -113,16 +116,27 @@ class SceneIndex:
     camera: int
     white: int
     purple: int
-    arm_coords: tuple[int, ...]
-    finger_coords: tuple[int, ...]
     arm_dofs: tuple[int, ...]
-    finger_dofs: tuple[int, ...]
+    """The arm's joints in :data:`ARM_JOINTS` order: consecutive coordinates (and dofs)."""
+    finger_dofs: tuple[int, int]
+    """The left and the right finger's joint."""
     white_coord: int
     """First joint coordinate of the white cube's free joint (3 position, 4 quaternion xyzw)."""
     purple_coord: int
     white_dof: int
     """First joint dof of the white cube's free joint (3 linear, 3 angular)."""
     purple_dof: int
+
+    def layout(self) -> WorldLayout:
+        """The same indices as the struct every kernel reads."""
+        layout = WorldLayout()
+        layout.bodies_per_world, layout.coords_per_world = self.bodies_per_world, self.coords_per_world
+        layout.dofs_per_world, layout.arm_first = self.dofs_per_world, self.arm_dofs[0]
+        layout.finger_left, layout.finger_right = self.finger_dofs
+        layout.white_body, layout.purple_body, layout.grip_body = self.white, self.purple, self.grip_site
+        layout.left_tip_body, layout.right_tip_body, layout.camera_body = self.left_tip, self.right_tip, self.camera
+        layout.white_coord, layout.purple_coord = self.white_coord, self.purple_coord
+        return layout
 
 
 def _world_template(spec: SceneSpec) -> tuple[newton.ModelBuilder, dict[str, int], dict[str, list[int]]]:
@@ -242,10 +256,13 @@ def build_scene(num_worlds: int, spec: SceneSpec | None = None, device: str | No
     joint_dof = {j: template.joint_qd_start[j] for j in range(template.joint_count)}
     joint_of_body = {template.joint_child[j]: j for j in range(template.joint_count)}
     white_joint, purple_joint = joint_of_body[bodies["white"]], joint_of_body[bodies["purple"]]
-    # Revolute and prismatic joints have one coordinate per dof, and the robot's come first.
+    # Revolute and prismatic joints have one coordinate per dof, so while the robot's joints come first their
+    # coordinate and dof indices agree; the kernels read the arm as ARM_DOFS consecutive joints.
     arm_dofs, finger_dofs = tuple(dofs["arm_dofs"]), tuple(dofs["finger_dofs"])
-    if max(arm_dofs + finger_dofs) >= joint_coord[white_joint]:
+    if max(arm_dofs + finger_dofs) >= min(joint_coord[white_joint], joint_dof[white_joint]):
         raise RuntimeError("scene layout: robot joints are expected before the cubes' free joints")
+    if len(arm_dofs) != ARM_DOFS or arm_dofs != tuple(range(arm_dofs[0], arm_dofs[0] + ARM_DOFS)):
+        raise RuntimeError(f"scene layout: expected {ARM_DOFS} consecutive arm joints, got dofs {arm_dofs}")
     index = SceneIndex(
         bodies_per_world=template.body_count,
         coords_per_world=template.joint_coord_count,
@@ -256,8 +273,6 @@ def build_scene(num_worlds: int, spec: SceneSpec | None = None, device: str | No
         camera=bodies["camera_link"],
         white=bodies["white"],
         purple=bodies["purple"],
-        arm_coords=arm_dofs,
-        finger_coords=finger_dofs,
         arm_dofs=arm_dofs,
         finger_dofs=finger_dofs,
         white_coord=joint_coord[white_joint],

@@ -34,3 +34,12 @@ def test_imitation_error_is_zero_for_the_expert_itself_and_not_for_a_zero_policy
         assert expert[phase]["pos_rms"] == 0.0 and expert[phase]["rot_rms"] == 0.0
         assert expert[phase]["gripper_agree"] == 1.0
     assert zero["far"]["pos_rms"] > 0.05  # the expert moves at speed while far from the cube
+
+
+def test_network_benchmark_times_every_preset_and_counts_parameters():
+    from benchmarks.networks import main as networks
+
+    rows = networks(["--batch-size", "4", "--image-size", "32", "--steps", "1", "--channels-last"])
+    assert [r["network"] for r in rows] == ["paper", "fast", "keypoints", "paper", "fast", "state"]
+    assert all(r["samples_per_s"] > 0 and r["params"] > 1000 for r in rows)
+    assert rows[0]["params"] > rows[1]["params"]  # the paper's network is the big one

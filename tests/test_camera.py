@@ -1,4 +1,4 @@
-"""Tests of :class:`monopick.camera.RayCastCamera` against Newton's ``SensorCamera`` and pinhole geometry.
+"""Tests of :class:`monopick.raycaster.RayCastCamera` against Newton's ``SensorCamera`` and pinhole geometry.
 
 Runs on the CPU; set ``MONOPICK_TEST_DEVICE=cuda:0`` to run on a GPU and ``MONOPICK_TEST_SEED`` to redraw scenes.
 """
@@ -15,8 +15,9 @@ import pytest
 import warp as wp
 from newton.sensors import SensorCamera
 
-from monopick.camera import RayCastCamera, look_at
+from monopick.camera import look_at
 from monopick.kernels import raycast
+from monopick.raycaster import RayCastCamera
 
 BASE_SEED = int(os.environ.get("MONOPICK_TEST_SEED", "7"))
 DEVICE = os.environ.get("MONOPICK_TEST_DEVICE", "cpu")

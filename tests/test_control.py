@@ -4,7 +4,7 @@ import numpy as np
 import warp as wp
 
 from monopick import EnvConfig
-from monopick.env import control_params
+from monopick.kernel_params import control_params
 from monopick.kernels.control import actions_to_targets
 from monopick.scene import build_scene
 
@@ -14,9 +14,12 @@ def test_dls_targets_match_float64_reference(rng):
     _, index = build_scene(1, cfg.scene, device="cpu")
     n = 256
     step_limit = rng.uniform(0.01, 0.05, size=6)
-    params = control_params(cfg, index, step_limit)
+    params = control_params(cfg, step_limit)
     jac = rng.normal(size=(n, 6, 6)) * rng.uniform(0.05, 1.0, size=(n, 1, 1))
     actions = rng.uniform(-1.3, 1.3, size=(n, 7))  # some outside [-1, 1]: the kernel clips
+    bad = rng.random(n) < 0.1
+    actions[bad, rng.integers(0, 6, size=bad.sum())] = np.nan  # an entry acts as 0, and the step is counted
+    counts = wp.full(n, 3, dtype=wp.int32, device="cpu")
     joint_q = rng.normal(size=n * index.coords_per_world)
     target_q = wp.full(n * index.coords_per_world, np.nan, dtype=float, device="cpu")  # poison
     target_qd = wp.full(n * index.dofs_per_world, np.nan, dtype=float, device="cpu")
@@ -28,12 +31,13 @@ def test_dls_targets_match_float64_reference(rng):
             wp.array(jac, dtype=float, device="cpu"),
             wp.array(joint_q, dtype=float, device="cpu"),
             params,
+            index.layout(),
         ],
-        outputs=[target_q, target_qd],
+        outputs=[counts, target_q, target_qd],
         device="cpu",
     )
     j64 = jac.astype(np.float32).astype(np.float64)
-    twist = np.clip(actions[:, :6].astype(np.float32), -1, 1) * np.asarray(cfg.action_scale)
+    twist = np.clip(np.nan_to_num(actions[:, :6]).astype(np.float32), -1, 1) * np.asarray(cfg.action_scale)
     lam2 = cfg.ik_damping**2
     dq = np.einsum(
         "nji,nj->ni", j64, np.linalg.solve(j64 @ j64.transpose(0, 2, 1) + lam2 * np.eye(6), twist[..., None])[..., 0]
@@ -51,5 +55,6 @@ def test_dls_targets_match_float64_reference(rng):
     np.testing.assert_allclose(got_q[:, 6], opening)
     np.testing.assert_allclose(got_q[:, 7], opening)
     assert (np.abs(dq) >= step_limit - 1e-9).any() and (np.abs(dq) < step_limit).any()  # both regimes seen
+    np.testing.assert_array_equal(counts.numpy(), np.where(bad, 4, 3))
     # other coordinates are not written
     assert np.isnan(got_q[:, 8:]).all() and np.isnan(got_qd[:, 6:]).all()

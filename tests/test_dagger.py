@@ -1,17 +1,16 @@
 """DAgger: the dataset holds exactly what the teacher answered, control passes from teacher to student on schedule,
-the regression fits, and a run resumes exactly; the scripted expert keeps no hidden phase."""
+the regression fits, and a run resumes exactly."""
 
 import copy
 
 import pytest
 import torch
 
-from monopick import EnvConfig, PickPlaceEnv
-from monopick.expert import ScriptedExpert
-from monopick.rl.config import ConfigError, PPOConfig
+from monopick.rl.config import ConfigError, DaggerConfig, TrainConfig
 from monopick.rl.dagger import DaggerRunner
-from monopick.rl.ppo import PPO
-from monopick.train import load_checkpoint, train
+from monopick.rl.learner import Learner
+from monopick.train import train
+from monopick.training.checkpoints import load_checkpoint
 
 STATE_DIM, ACTIONS = 5, 7
 
@@ -47,15 +46,15 @@ def linear_teacher(weights: torch.Tensor):
 
 
 def make_runner(rng, num_envs=4, horizon=3, buffer=24, teacher_iterations=2, **overrides):
-    cfg = PPOConfig(
+    cfg = TrainConfig.from_flat(dict(
         obs_mode="state", teacher="expert", horizon=horizon, teacher_buffer=buffer, num_minibatches=1,
         teacher_iterations=teacher_iterations, seed=int(rng.integers(1000)), **overrides,
-    )  # fmt: skip
+    ))  # fmt: skip
     env = CountingEnv(num_envs, seed=int(rng.integers(1000)))
     weights = torch.randn(STATE_DIM, ACTIONS, generator=torch.Generator().manual_seed(int(rng.integers(1000))))
     weights[:2] = 0.0  # the answer depends on the noise columns, not on the counters that grow without bound
-    ppo = PPO(cfg, num_envs, action_dim=ACTIONS, state_dim=STATE_DIM)
-    return DaggerRunner(env, ppo, linear_teacher(weights)), env, weights
+    learner = Learner(cfg, action_dim=ACTIONS, state_dim=STATE_DIM)
+    return DaggerRunner(env, learner, linear_teacher(weights)), env, weights
 
 
 def test_the_dataset_holds_each_observation_with_the_teachers_answer_and_wraps(rng):
@@ -78,7 +77,7 @@ def test_control_passes_from_teacher_to_student_on_schedule(rng):
     for _ in range(3):
         shares.append(runner.teacher_share)
         runner.train_iteration()
-    student = copy.deepcopy(runner.ppo.model)  # the actor that drives the 4th iteration
+    student = copy.deepcopy(runner.learner.model)  # the actor that drives the 4th iteration
     shares.append(runner.teacher_share)
     runner.train_iteration()
     assert shares == [1.0, 0.5, 0.0, 0.0]
@@ -104,7 +103,7 @@ def test_the_teacher_floor_keeps_its_envs_with_the_teacher_after_the_handover(rn
             assert not torch.allclose(executed[2:], teacher[2:], atol=1e-3)
     assert runner.stats.episode_length.shape == (2,)  # success rates count the student's episodes alone
     with pytest.raises(ConfigError, match="teacher_floor"):
-        PPOConfig(teacher_floor=1.0)
+        DaggerConfig(teacher_floor=1.0)
     with pytest.raises(ConfigError, match="leave none"):
         make_runner(rng, num_envs=4, teacher_floor=0.9)
 
@@ -139,7 +138,7 @@ def test_the_lr_falls_linearly_over_teacher_lr_decay_iterations_then_stays(rng):
     used = []
     for _ in range(decay + 2):
         used.append(runner.train_iteration()["lr"])
-        assert float(runner.ppo.optimizer.param_groups[0]["lr"]) == pytest.approx(used[-1], rel=1e-6)
+        assert float(runner.learner.optimizer.param_groups[0]["lr"]) == pytest.approx(used[-1], rel=1e-6)
     expected = [lr * (1.0 - (1.0 - final) * min(k / decay, 1.0)) for k in range(decay + 2)]
     assert used == pytest.approx(expected, rel=1e-6)
     constant, _, _ = make_runner(rng, lr=lr)
@@ -154,19 +153,6 @@ def test_a_buffer_smaller_than_one_iteration_is_refused(rng):
         make_runner(rng, num_envs=4, horizon=3, buffer=11)
 
 
-def test_the_expert_keeps_no_phase_its_answer_is_a_function_of_the_state():
-    env = PickPlaceEnv(EnvConfig(num_envs=8, device="cpu", seed=3, image_size=8))
-    expert = ScriptedExpert(env)
-    obs = env.reset()
-    for step in range(60):
-        actions = expert(obs)
-        if step in (20, 40, 59):  # mid-approach, grasp / lift, carry: a fresh expert that only knows the yaw agrees
-            fresh = ScriptedExpert(env)
-            fresh.load_state_dict({k: v.clone() for k, v in expert.state_dict().items()})
-            torch.testing.assert_close(fresh(obs), actions, rtol=0, atol=0)
-        obs, *_ = env.step(actions)
-
-
 def test_a_dagger_run_resumes_exactly(tmp_path):
     argv = ["--preset", "paper-state", "--device", "cpu", "--num-envs", "4", "--quiet", "--ppo-horizon", "4",
             "--ppo-teacher-buffer", "64", "--ppo-teacher-iterations", "2", "--ppo-mini-epochs", "2"]  # fmt: skip
@@ -174,6 +160,6 @@ def test_a_dagger_run_resumes_exactly(tmp_path):
     train([*argv, "--iterations", "2", "--out", str(tmp_path / "b")])
     resumed = train([*argv, "--iterations", "4", "--out", str(tmp_path / "b"), "--resume"])
     a, b = load_checkpoint(straight / "checkpoint.pt"), load_checkpoint(resumed / "checkpoint.pt")
-    assert all(torch.equal(a["ppo"]["model"][k], b["ppo"]["model"][k]) for k in a["ppo"]["model"])
+    assert all(torch.equal(a["learner"]["model"][k], b["learner"]["model"][k]) for k in a["learner"]["model"])
     assert torch.equal(a["dagger"]["labels"], b["dagger"]["labels"])
     assert a["dagger"]["stored"] == b["dagger"]["stored"] == 64

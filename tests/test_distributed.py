@@ -7,11 +7,12 @@ import torch
 import torch.distributed as dist
 import torch.multiprocessing as mp
 
-from monopick.rl.config import PPOConfig
+from monopick.rl.config import TrainConfig
+from monopick.rl.learner import Learner
 from monopick.rl.ppo import PPO
 
 STEPS, ENVS_PER_RANK, STATE_DIM, UPDATES = 8, 6, 5, 3
-CFG = PPOConfig(obs_mode="state", horizon=STEPS, num_minibatches=1, mini_epochs=3, lr=3e-3, seed=4)
+CFG = TrainConfig.from_flat(dict(obs_mode="state", horizon=STEPS, num_minibatches=1, mini_epochs=3, lr=3e-3, seed=4))
 
 
 def rollout(update: int, envs: slice) -> list[dict]:
@@ -31,7 +32,8 @@ def rollout(update: int, envs: slice) -> list[dict]:
     return {k: v[..., envs, :] if v.ndim == 3 else (v[:, envs] if v.ndim == 2 else v[envs]) for k, v in data.items()}
 
 
-def train(ppo: PPO, envs: slice) -> dict[str, torch.Tensor]:
+def train(learner: Learner, envs: slice) -> dict[str, torch.Tensor]:
+    ppo = PPO(learner, envs.stop - envs.start)
     storage = ppo.make_storage()
     for update in range(UPDATES):
         data = rollout(update, envs)
@@ -41,18 +43,18 @@ def train(ppo: PPO, envs: slice) -> dict[str, torch.Tensor]:
             sigma = torch.ones_like(data["mu"][t])
             storage.add(obs, data["actions"][t], data["log_probs"][t], data["values"][t], data["mu"][t], sigma)
             storage.add_outcome(data["rewards"][t], data["dones"][t])
-        storage.compute_returns(data["last"], CFG.gamma, CFG.gae_lambda)
+        storage.compute_returns(data["last"], CFG.ppo.gamma, CFG.ppo.gae_lambda)
         ppo.update(storage)
-    state = {f"model.{k}": v.clone() for k, v in ppo.model.state_dict().items()}
-    state["lr"] = ppo._lr.clone()
+    state = {f"model.{k}": v.clone() for k, v in learner.model.state_dict().items()}
+    state["lr"] = learner.lr_tensor.clone()
     return state
 
 
 def worker(rank: int, folder: str) -> None:
     torch.set_num_threads(1)
     dist.init_process_group("gloo", init_method=f"file://{folder}/rendezvous", rank=rank, world_size=2)
-    ppo = PPO(CFG, num_envs=ENVS_PER_RANK, state_dim=STATE_DIM)
-    torch.save(train(ppo, slice(rank * ENVS_PER_RANK, (rank + 1) * ENVS_PER_RANK)), f"{folder}/rank{rank}.pt")
+    learner = Learner(CFG, state_dim=STATE_DIM)
+    torch.save(train(learner, slice(rank * ENVS_PER_RANK, (rank + 1) * ENVS_PER_RANK)), f"{folder}/rank{rank}.pt")
     dist.destroy_process_group()
 
 
@@ -62,9 +64,9 @@ def test_two_gloo_ranks_match_each_other_and_one_process_on_the_concatenated_bat
     rank0, rank1 = (torch.load(tmp_path / f"rank{r}.pt") for r in (0, 1))
     for key in rank0:
         assert torch.equal(rank0[key], rank1[key]), key
-    single = train(PPO(CFG, num_envs=2 * ENVS_PER_RANK, state_dim=STATE_DIM), slice(0, 2 * ENVS_PER_RANK))
+    single = train(Learner(CFG, state_dim=STATE_DIM), slice(0, 2 * ENVS_PER_RANK))
     moved = False
-    initial = PPO(CFG, num_envs=2 * ENVS_PER_RANK, state_dim=STATE_DIM).model.state_dict()
+    initial = Learner(CFG, state_dim=STATE_DIM).model.state_dict()
     for key, value in single.items():
         # float32 sums in another order, amplified by Adam on near-zero gradients: compare tensors by norm
         difference = (rank0[key].double() - value.double()).norm() / value.double().norm().clamp_min(1e-12)
@@ -76,16 +78,17 @@ def test_two_gloo_ranks_match_each_other_and_one_process_on_the_concatenated_bat
 
 
 def test_train_cli_runs_two_ranks_with_gloo(tmp_path):
-    from monopick.train import load_checkpoint, main
+    from monopick.train import main
+    from monopick.training.checkpoints import load_checkpoint
 
     argv = ["--preset", "cpu-smoke", "--gpus", "2", "--device", "cpu", "--num-envs", "2", "--iterations", "2"]
     assert main([*argv, "--quiet", "--out", str(tmp_path)]) == 0
     leader, other = load_checkpoint(tmp_path / "checkpoint.pt"), load_checkpoint(tmp_path / "checkpoint.rank1.pt")
-    for key, value in leader["ppo"]["model"].items():
-        assert torch.equal(value, other["ppo"]["model"][key]), key  # the ranks hold one model
+    for key, value in leader["learner"]["model"].items():
+        assert torch.equal(value, other["learner"]["model"][key]), key  # the ranks hold one model
     cubes = slice(0, 3)
-    white = leader["env_state"]["env.obs_state"][:, cubes]
-    assert not (white == other["env_state"]["env.obs_state"][:, cubes]).all()  # but simulate different envs
+    white = leader["env_state"]["env.obs.state"][:, cubes]
+    assert not (white == other["env_state"]["env.obs.state"][:, cubes]).all()  # but simulate different envs
     with (tmp_path / "metrics.csv").open() as f:
         steps = [line.split(",")[1] for line in f.readlines()[1:]]
     assert steps == ["32", "64"]  # 2 ranks x 2 envs x horizon 8 per iteration

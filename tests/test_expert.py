@@ -46,6 +46,23 @@ def test_over_the_purple_cube_the_experts_height_answer_is_continuous_in_the_xy_
     state[:, s["grip_pos"]] = white  # in the hand: at the grip centre, fingers shut on its width
     state[:, s["fingers"]] = 0.4 * spec.white_size
     state[:, s["white_quat"]] = torch.tensor([0.0, 0.0, 0.0, 1.0])
-    up = expert({"state": state})[:, 2]
+    up = expert({"state": state, "first": torch.ones(n, dtype=torch.bool)})[:, 2]
     assert up[0] < 0 and up[-1] > 0  # on the stack pose it comes down; far off it goes back up to carry
     assert (up[1:] - up[:-1]).abs().max() < 0.05, up  # and nowhere in between does the answer jump
+
+
+def test_the_experts_state_dict_is_its_whole_memory_and_the_first_step_latches_it():
+    """Mid-episode, a fresh expert given only the old one's state dict (its latched finger yaw) answers the same; at
+    an episode's first step (``obs["first"]``) a fresh expert latches the same yaw by itself."""
+    env = PickPlaceEnv(EnvConfig(num_envs=8, device="cpu", seed=3, image_size=8))
+    expert = ScriptedExpert(env)
+    obs = env.reset()
+    actions = expert(obs)
+    torch.testing.assert_close(ScriptedExpert(env)(obs), actions, rtol=0, atol=0)  # first step: nothing to load
+    for step in range(1, 60):
+        obs, *_ = env.step(actions)
+        actions = expert(obs)
+        if step in (20, 40, 59):  # mid-approach, grasp / lift, carry
+            fresh = ScriptedExpert(env)
+            fresh.load_state_dict({k: v.clone() for k, v in expert.state_dict().items()})
+            torch.testing.assert_close(fresh(obs), actions, rtol=0, atol=0)

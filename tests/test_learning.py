@@ -3,8 +3,8 @@
 import torch
 
 from monopick import EnvConfig, PickPlaceEnv
-from monopick.rl.config import PPOConfig
-from monopick.rl.ppo import PPO
+from monopick.rl.config import TrainConfig
+from monopick.rl.learner import Learner
 from monopick.rl.runner import Runner
 
 ITERATIONS = 64
@@ -25,8 +25,8 @@ def test_reach_reward_rises_within_a_cpu_budget():
         reward_weights=(1.0, 0.0, 0.0, 0.0),
     )
     env = PickPlaceEnv(cfg)
-    ppo = PPO.from_env(PPOConfig(obs_mode="state", horizon=16, num_minibatches=2, mini_epochs=4, lr=1e-3), env)
-    runner = Runner(env, ppo)
+    cfg = TrainConfig.from_flat(dict(obs_mode="state", horizon=16, num_minibatches=2, mini_epochs=4, lr=1e-3))
+    runner = Runner(env, Learner.from_env(cfg, env))
     rewards = [runner.train_iteration()["episode/reward_mean"] for _ in range(ITERATIONS)]
     first = sum(rewards[:WINDOW]) / WINDOW
     last = sum(rewards[-WINDOW:]) / WINDOW

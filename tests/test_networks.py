@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from monopick.rl.config import PPOConfig
+from monopick.rl.config import ModelConfig
 from monopick.rl.networks import PRESETS, ActorCritic, SpatialSoftmax
 
 A = 7
@@ -34,7 +34,7 @@ def ids(params: object) -> set[int]:
 @pytest.mark.parametrize("image_size", [64, 84, 32])
 @pytest.mark.parametrize("network", ["paper", "fast", "keypoints"])
 def test_pixel_output_shapes(network: str, image_size: int) -> None:
-    cfg = PPOConfig(network=network)  # type: ignore[arg-type]
+    cfg = ModelConfig(network=network)  # type: ignore[arg-type]
     m = ActorCritic(cfg, A, image_size=image_size, state_dim=K)
     obs = m.normalize_obs(make_obs(5, image_size, fresh_gen()))
     assert set(obs) == {"rgb", "cpe"}
@@ -47,7 +47,7 @@ def test_pixel_output_shapes(network: str, image_size: int) -> None:
 
 
 def test_paper_architecture() -> None:
-    m = ActorCritic(PPOConfig(), A, image_size=64, state_dim=K)
+    m = ActorCritic(ModelConfig(), A, image_size=64, state_dim=K)
     enc = m.actor_encoder
     assert enc is not None
     convs = [layer for layer in enc.convs if isinstance(layer, torch.nn.Conv2d)]
@@ -61,7 +61,7 @@ def test_paper_architecture() -> None:
 
 
 def test_state_mode_shapes_and_keys() -> None:
-    cfg = PPOConfig(obs_mode="state")
+    cfg = ModelConfig(obs_mode="state")
     m = ActorCritic(cfg, A, state_dim=K)
     assert m.obs_keys == ("state",)
     obs = m.normalize_obs(make_obs(4, 32, fresh_gen()))
@@ -70,7 +70,7 @@ def test_state_mode_shapes_and_keys() -> None:
 
 
 def test_asymmetric_critic_reads_state() -> None:
-    m = ActorCritic(PPOConfig(asymmetric_critic=True), A, image_size=32, state_dim=K)
+    m = ActorCritic(ModelConfig(asymmetric_critic=True), A, image_size=32, state_dim=K)
     assert m.actor_keys == ("rgb", "cpe") and m.critic_keys == ("state",)
     obs = make_obs(3, 32, fresh_gen())
     v1 = m.critic_value(m.normalize_obs(obs))
@@ -78,8 +78,8 @@ def test_asymmetric_critic_reads_state() -> None:
     assert torch.equal(v1, m.critic_value(m.normalize_obs(obs2)))
 
 
-@pytest.mark.parametrize("cfg", [PPOConfig(), PPOConfig(obs_mode="state"), PPOConfig(asymmetric_critic=True)])
-def test_actor_and_critic_parameters_are_disjoint(cfg: PPOConfig) -> None:
+@pytest.mark.parametrize("cfg", [ModelConfig(), ModelConfig(obs_mode="state"), ModelConfig(asymmetric_critic=True)])
+def test_actor_and_critic_parameters_are_disjoint(cfg: ModelConfig) -> None:
     m = ActorCritic(cfg, A, image_size=32, state_dim=K)
     actor, critic = ids(m.actor_parameters()), ids(m.critic_parameters())
     assert not actor & critic
@@ -87,7 +87,7 @@ def test_actor_and_critic_parameters_are_disjoint(cfg: PPOConfig) -> None:
 
 
 def test_fast_preset_shares_only_the_encoder() -> None:
-    m = ActorCritic(PPOConfig(network="fast"), A, image_size=32, state_dim=K)
+    m = ActorCritic(ModelConfig(network="fast"), A, image_size=32, state_dim=K)
     assert m.shared_encoder and m.actor_encoder is not None
     shared = ids(m.actor_parameters()) & ids(m.critic_parameters())
     assert shared == ids(m.actor_encoder.parameters())
@@ -95,7 +95,7 @@ def test_fast_preset_shares_only_the_encoder() -> None:
 
 @pytest.mark.parametrize("network", ["paper", "fast", "keypoints"])
 def test_gradients_reach_both_branches(network: str) -> None:
-    m = ActorCritic(PPOConfig(network=network), A, image_size=32, state_dim=K)  # type: ignore[arg-type]
+    m = ActorCritic(ModelConfig(network=network), A, image_size=32, state_dim=K)  # type: ignore[arg-type]
     obs = m.normalize_obs(make_obs(6, 32, fresh_gen()))
     mu, v = m(obs)
     mu.square().sum().backward(retain_graph=True)
@@ -120,8 +120,8 @@ def test_gradients_reach_both_branches(network: str) -> None:
 def test_channels_last_matches_contiguous() -> None:
     gen = fresh_gen()
     obs = make_obs(4, 48, gen)
-    a = ActorCritic(PPOConfig(seed=3), A, image_size=48, state_dim=K)
-    b = ActorCritic(PPOConfig(seed=3, channels_last=True), A, image_size=48, state_dim=K)
+    a = ActorCritic(ModelConfig(), A, image_size=48, state_dim=K, seed=3)
+    b = ActorCritic(ModelConfig(channels_last=True), A, image_size=48, state_dim=K, seed=3)
     assert b.actor_encoder is not None
     assert b.actor_encoder.convs[0].weight.is_contiguous(memory_format=torch.channels_last)
     mu_a, v_a = a(a.normalize_obs(obs))
@@ -132,22 +132,22 @@ def test_channels_last_matches_contiguous() -> None:
 
 def test_init_is_seeded_and_does_not_touch_global_rng() -> None:
     state = torch.random.get_rng_state()
-    a = ActorCritic(PPOConfig(seed=1), A, image_size=32, state_dim=K)
+    a = ActorCritic(ModelConfig(), A, image_size=32, state_dim=K, seed=1)
     assert torch.equal(state, torch.random.get_rng_state())
-    b = ActorCritic(PPOConfig(seed=1), A, image_size=32, state_dim=K)
-    c = ActorCritic(PPOConfig(seed=2), A, image_size=32, state_dim=K)
+    b = ActorCritic(ModelConfig(), A, image_size=32, state_dim=K, seed=1)
+    c = ActorCritic(ModelConfig(), A, image_size=32, state_dim=K, seed=2)
     for pa, pb in zip(a.parameters(), b.parameters(), strict=True):
         assert torch.equal(pa, pb)
     pairs = zip(a.parameters(), c.parameters(), strict=True)
     assert any(not torch.equal(pa, pc) for pa, pc in pairs if pa.abs().sum() > 0)
     assert torch.all(a.log_std == 0.0)
-    d = ActorCritic(PPOConfig(init_log_std=-1.5), A, image_size=32, state_dim=K)
+    d = ActorCritic(ModelConfig(init_log_std=-1.5), A, image_size=32, state_dim=K)
     assert torch.all(d.log_std == -1.5)
 
 
 def test_input_normalisation_and_image_scaling() -> None:
     gen = fresh_gen()
-    m = ActorCritic(PPOConfig(), A, image_size=32, state_dim=K)
+    m = ActorCritic(ModelConfig(), A, image_size=32, state_dim=K)
     obs = make_obs(50, 32, gen)
     obs["cpe"] = obs["cpe"] * 0.1 + torch.tensor([0.5, -0.2, 0.3])
     m.update_normalizers(obs)
@@ -155,15 +155,15 @@ def test_input_normalisation_and_image_scaling() -> None:
     assert n["rgb"].dtype == torch.uint8  # scaled inside the encoder
     torch.testing.assert_close(n["cpe"].mean(0), torch.zeros(3), atol=1e-5, rtol=0)
     torch.testing.assert_close(n["cpe"].std(0, unbiased=False), torch.ones(3), atol=1e-3, rtol=0)
-    off = ActorCritic(PPOConfig(normalize_input=False), A, image_size=32, state_dim=K)
+    off = ActorCritic(ModelConfig(normalize_input=False), A, image_size=32, state_dim=K)
     assert len(off.normalizers) == 0 and torch.equal(off.normalize_obs(obs)["cpe"], obs["cpe"])
 
 
 def test_small_image_rejected() -> None:
     with pytest.raises(ValueError, match="image_size"):
-        ActorCritic(PPOConfig(), A, image_size=16, state_dim=K)
+        ActorCritic(ModelConfig(), A, image_size=16, state_dim=K)
     with pytest.raises(ValueError, match="image_size"):
-        ActorCritic(PPOConfig(), A, state_dim=K)
+        ActorCritic(ModelConfig(), A, state_dim=K)
 
 
 def test_spatial_softmax_finds_a_peak_where_it_is() -> None:

@@ -9,7 +9,7 @@ import pytest
 
 from monopick.cli import main as cli
 from monopick.plots import _curve, read_metrics
-from monopick.train import CSV_COLUMNS
+from monopick.training.runlog import CSV_COLUMNS
 
 
 def write_run(folder, rows: int, seed: int) -> list[float]:

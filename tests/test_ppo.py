@@ -1,40 +1,24 @@
-"""PPO: loss formulas vs float64 references, config, determinism/resume, rollout
-collection and a small learning test on a toy point-reaching env."""
+"""PPO on a toy point-reaching env: rollout collection, the first update, determinism and resume, a small learning
+test, no host sync on a GPU, and expert starts."""
 
 from __future__ import annotations
 
-import argparse
 import contextlib
-import dataclasses
-import time
 from collections.abc import Iterator
 
 import numpy as np
 import pytest
 import torch
 
-from monopick.rl.config import (
-    ConfigError,
-    PPOConfig,
-    add_config_arguments,
-    apply_overrides,
-    config_from_args,
-    config_to_argv,
-    field_help,
-)
-from monopick.rl.ppo import (
-    METRIC_NAMES,
-    PPO,
-    adaptive_lr,
-    bounds_loss,
-    explained_variance,
-    gaussian_entropy,
-    gaussian_kl,
-    gaussian_log_prob,
-    surrogate_loss,
-    value_loss,
-)
+from monopick.rl.config import ConfigError, TrainConfig
+from monopick.rl.learner import Learner
+from monopick.rl.losses import gaussian_log_prob
+from monopick.rl.ppo import METRIC_NAMES, PPO
 from monopick.rl.runner import EpisodeStats, Runner, collect_rollout
+
+
+def config(**flat) -> TrainConfig:
+    return TrainConfig.from_flat(flat)
 
 
 def t32(a: np.ndarray) -> torch.Tensor:
@@ -43,146 +27,6 @@ def t32(a: np.ndarray) -> torch.Tensor:
 
 def as64(x: torch.Tensor) -> np.ndarray:
     return x.detach().double().numpy()
-
-
-# ------------------------------------------------------------ loss formulas
-def test_surrogate_loss_matches_reference(rng) -> None:
-    B, clip = 257, 0.2
-    ratio = np.exp(rng.normal(scale=0.3, size=B))
-    adv = rng.normal(size=B)
-    ref = -np.mean(np.minimum(ratio * adv, np.clip(ratio, 1 - clip, 1 + clip) * adv))
-    np.testing.assert_allclose(as64(surrogate_loss(t32(ratio), t32(adv), clip)), ref, rtol=1e-5, atol=1e-6)
-
-
-@pytest.mark.parametrize("clip_value", [True, False])
-def test_value_loss_matches_reference(clip_value: bool, rng) -> None:
-    B, clip = 300, 0.2
-    old = rng.normal(size=B)
-    values = old + rng.normal(scale=0.4, size=B)
-    returns = rng.normal(size=B)
-    sq = (values - returns) ** 2
-    if clip_value:
-        sq = np.maximum(sq, (old + np.clip(values - old, -clip, clip) - returns) ** 2)
-    ref = 0.5 * sq.mean()
-    got = value_loss(t32(values), t32(old), t32(returns), clip, clip_value)
-    np.testing.assert_allclose(as64(got), ref, rtol=1e-5)
-
-
-def test_bounds_loss_matches_reference(rng) -> None:
-    mu = rng.uniform(-3, 3, size=(64, 7))
-    excess = np.where(mu > 1.1, mu - 1.1, 0.0) ** 2 + np.where(mu < -1.1, -1.1 - mu, 0.0) ** 2
-    ref = excess.sum(-1).mean()
-    np.testing.assert_allclose(as64(bounds_loss(t32(mu), 1.1)), ref, rtol=1e-5)
-    assert bounds_loss(t32(rng.uniform(-1.09, 1.09, size=(8, 7)))).item() == 0.0
-
-
-def test_gaussian_formulas_match_reference(rng) -> None:
-    B, A = 50, 7
-    mu, mu0 = rng.normal(size=(B, A)), rng.normal(size=(B, A))
-    log_std = rng.normal(scale=0.5, size=A)
-    sigma = np.exp(log_std)
-    sigma0 = np.exp(rng.normal(scale=0.5, size=(B, A)))
-    act = mu + sigma * rng.normal(size=(B, A))
-    ref_lp = np.sum(-0.5 * ((act - mu) / sigma) ** 2 - np.log(sigma * np.sqrt(2 * np.pi)), axis=-1)
-    np.testing.assert_allclose(as64(gaussian_log_prob(t32(act), t32(mu), t32(log_std))), ref_lp, rtol=1e-5, atol=1e-5)
-    ref_ent = np.sum(0.5 * np.log(2 * np.pi * np.e * sigma**2))
-    np.testing.assert_allclose(as64(gaussian_entropy(t32(log_std))), ref_ent, rtol=1e-5, atol=1e-6)
-    sig = np.broadcast_to(sigma, (B, A))
-    ref_kl = 0.5 * np.sum((sigma0 / sig) ** 2 + ((mu - mu0) / sig) ** 2 - 1.0 + 2.0 * np.log(sig / sigma0), axis=-1)
-    got_kl = gaussian_kl(t32(mu0), t32(sigma0), t32(mu), t32(sig.copy()))
-    np.testing.assert_allclose(as64(got_kl), ref_kl, rtol=1e-4, atol=1e-5)
-    # KL of a distribution with itself is 0
-    assert gaussian_kl(t32(mu), t32(sig.copy()), t32(mu), t32(sig.copy())).abs().max() < 1e-5
-
-
-def test_adaptive_lr() -> None:
-    lr = torch.tensor(1e-3)
-    thr = 0.008
-    assert torch.isclose(adaptive_lr(lr, torch.tensor(0.02), thr, 1.5, 1e-6, 1e-2), torch.tensor(1e-3 / 1.5))
-    assert torch.isclose(adaptive_lr(lr, torch.tensor(0.001), thr, 1.5, 1e-6, 1e-2), torch.tensor(1.5e-3))
-    assert torch.isclose(adaptive_lr(lr, torch.tensor(0.008), thr, 1.5, 1e-6, 1e-2), lr)
-    assert adaptive_lr(torch.tensor(9e-3), torch.tensor(0.0), thr, 1.5, 1e-6, 1e-2).item() == pytest.approx(1e-2)
-    assert adaptive_lr(torch.tensor(1.2e-6), torch.tensor(1.0), thr, 1.5, 1e-6, 1e-2).item() == pytest.approx(1e-6)
-
-
-def test_explained_variance(rng) -> None:
-    ret = rng.normal(size=100)
-    val = ret + rng.normal(scale=0.5, size=100)
-    ref = 1 - np.var(ret - val) / np.var(ret)
-    np.testing.assert_allclose(as64(explained_variance(t32(val), t32(ret))), ref, rtol=1e-4)
-    assert torch.isnan(explained_variance(torch.zeros(4), torch.ones(4)))
-
-
-# -------------------------------------------------------------------- config
-def test_every_field_has_help() -> None:
-    helps = field_help()
-    missing = [name for name, text in helps.items() if not text]
-    assert not missing, f"fields without docstring: {missing}"
-    assert "discount" in helps["gamma"]
-
-
-def test_config_defaults() -> None:
-    c = PPOConfig()
-    assert (c.gamma, c.gae_lambda, c.lr, c.kl_threshold, c.clip) == (0.99, 0.95, 5e-4, 0.008, 0.2)
-    assert (c.entropy_coef, c.value_coef, c.max_grad_norm, c.horizon, c.mini_epochs) == (0.0, 4.0, 1.0, 32, 5)
-    assert c.clip_value and c.normalize_input and c.normalize_value and c.normalize_advantage
-    assert (c.bounds_loss_coef, c.init_log_std, c.obs_mode, c.network) == (1e-4, 0.0, "pixels", "paper")
-
-
-def test_unknown_override_raises() -> None:
-    with pytest.raises(ConfigError, match="learning_rate"):
-        apply_overrides(PPOConfig(), {"learning_rate": 1e-3})
-    with pytest.raises(ValueError, match="valid fields"):
-        apply_overrides(PPOConfig(), ["lr=1e-3", "nope=1"])
-
-
-def test_overrides_parse_strings_and_validate() -> None:
-    c = apply_overrides(PPOConfig(), {"lr": "1e-3", "clip_value": "false", "horizon": "16", "obs_mode": "state"})
-    assert c.lr == 1e-3 and c.clip_value is False and c.horizon == 16 and c.obs_mode == "state"
-    c2 = apply_overrides(c, ["gamma=0.9", "network=fast"])
-    assert c2.gamma == 0.9 and c2.network == "fast" and c2.lr == 1e-3
-    with pytest.raises(ConfigError, match="obs_mode"):
-        apply_overrides(PPOConfig(), {"obs_mode": "depth"})
-    with pytest.raises(ConfigError, match="horizon"):
-        apply_overrides(PPOConfig(), {"horizon": "abc"})
-    with pytest.raises(ConfigError, match="gamma"):
-        PPOConfig(gamma=1.5)
-
-
-def test_num_minibatches_must_divide_batch() -> None:
-    cfg = PPOConfig(horizon=32, num_minibatches=3)
-    with pytest.raises(ValueError, match=r"num_minibatches=3 .* 32\*5 = 160"):
-        cfg.minibatch_size(5)
-    with pytest.raises(ValueError, match="num_minibatches=3"):
-        PPO(dataclasses.replace(cfg, obs_mode="state"), num_envs=5, state_dim=4)
-    assert PPOConfig(horizon=32, num_minibatches=4).minibatch_size(6) == 48
-
-
-def test_argparse_round_trip(rng) -> None:
-    cfg = PPOConfig(
-        seed=int(rng.integers(1000)),
-        obs_mode="state",
-        network="fast",
-        clip_value=False,
-        lr=float(rng.uniform(1e-5, 1e-3)),
-        gamma=float(rng.uniform(0.9, 0.999)),
-        horizon=int(rng.integers(1, 64)),
-        normalize_value=False,
-        init_log_std=-0.7,
-    )
-    parser = add_config_arguments(argparse.ArgumentParser())
-    assert config_from_args(parser.parse_args(config_to_argv(cfg))) == cfg
-    assert config_from_args(parser.parse_args([])) == PPOConfig()
-    args = parser.parse_args(["--lr", "0.001", "--no-normalize-input", "--obs-mode", "state"])
-    got = config_from_args(args)
-    assert got.lr == 0.001 and got.normalize_input is False and got.obs_mode == "state"
-    text = parser.format_help()
-    assert "lambda of generalised advantage estimation" in text and "--no-clip-value" in text
-    with pytest.raises(SystemExit):
-        parser.parse_args(["--obs-mode", "depth"])
-    # prefix
-    p2 = add_config_arguments(argparse.ArgumentParser(), prefix="ppo-")
-    assert config_from_args(p2.parse_args(["--ppo-lr", "0.002"]), prefix="ppo-").lr == 0.002
 
 
 # ------------------------------------------------------------- the toy env
@@ -261,11 +105,14 @@ class PointReachEnv:
         return self._obs(), reward, terminated, truncated, {}
 
 
-def _fill(ppo: PPO, env: PointReachEnv, storage=None):  # noqa: ANN001, ANN202
-    storage = storage or ppo.make_storage()
-    obs = env.reset()
-    collect_rollout(env, ppo, storage, obs)
+def _fill(learner: Learner, env: PointReachEnv):  # noqa: ANN202
+    storage = PPO(learner, env.num_envs).make_storage()
+    collect_rollout(env, learner, storage, env.reset())
     return storage
+
+
+def _update(learner: Learner, storage) -> dict[str, float]:  # noqa: ANN001
+    return PPO(learner, storage.num_envs).update(storage)
 
 
 # ------------------------------------------------------------- PPO behaviour
@@ -286,17 +133,17 @@ def deterministic_cuda() -> Iterator[None]:
 @pytest.mark.parametrize("device", DEVICES)
 @pytest.mark.parametrize("obs_mode", ["pixels", "state"])
 def test_collect_rollout_follows_contract(obs_mode: str, device: str) -> None:
-    cfg = PPOConfig(obs_mode=obs_mode, horizon=12, num_minibatches=2, mini_epochs=1, seed=5)  # type: ignore[arg-type]
+    cfg = config(obs_mode=obs_mode, horizon=12, num_minibatches=2, mini_epochs=1, seed=5)  # type: ignore[arg-type]
     env = PointReachEnv(4, max_steps=5, seed=1, record=True, device=device)
-    ppo = PPO.from_env(cfg, env)
-    storage = ppo.make_storage()
+    learner = Learner.from_env(cfg, env)
+    storage = PPO(learner, env.num_envs).make_storage()
     assert all(x.device.type == device for x in [storage.actions, *storage.obs.values()])
     stats = EpisodeStats(env.num_envs, device)
     obs = env.reset()
-    next_obs = collect_rollout(env, ppo, storage, obs, stats)
+    next_obs = collect_rollout(env, learner, storage, obs, stats)
     assert storage.full
-    assert set(storage.obs) == set(ppo.model.obs_keys)
-    for t in range(cfg.horizon):  # storage holds the pre-step obs despite the in-place env buffers
+    assert set(storage.obs) == set(learner.model.obs_keys)
+    for t in range(cfg.update.horizon):  # storage holds the pre-step obs despite the in-place env buffers
         for k in storage.obs:
             assert torch.equal(storage.obs[k][t], env.history[t][k]), (t, k)
     assert next_obs["state"].data_ptr() == env.buf["state"].data_ptr()
@@ -304,15 +151,15 @@ def test_collect_rollout_follows_contract(obs_mode: str, device: str) -> None:
     term = torch.stack([x for _, x, _ in env.raw])
     trunc = torch.stack([x for _, _, x in env.raw])
     assert trunc.any()
-    expected = raw_r + cfg.gamma * storage.values * (trunc & ~term).float()
+    expected = raw_r + cfg.ppo.gamma * storage.values * (trunc & ~term).float()
     torch.testing.assert_close(storage.rewards, expected)
     assert torch.equal(storage.dones, term | trunc)
     # log-probs refer to the raw (unclipped) actions
     lp = gaussian_log_prob(storage.actions, storage.mu, storage.sigma.log())
     torch.testing.assert_close(storage.log_probs, lp)
     assert (storage.actions.abs() > 1).any()  # unclipped samples are stored, env got clamped ones
-    # values and last values are consistent with ppo.value
-    torch.testing.assert_close(storage.values[0], ppo.value(env.history[0]), rtol=1e-4, atol=1e-5)
+    # values and last values are consistent with learner.value
+    torch.testing.assert_close(storage.values[0], learner.value(env.history[0]), rtol=1e-4, atol=1e-5)
     s = stats.pop()
     assert s["episodes"] == int((term | trunc).sum())
     assert s["reward_mean"] == pytest.approx(raw_r.mean().item(), rel=1e-5)
@@ -324,7 +171,7 @@ def test_first_minibatch_sees_the_collection_policy(obs_mode: str, rng) -> None:
     actor loss is 0. The critic's prediction is the stored value in the *old* normaliser
     space; returns and the clip anchor (stored values) use the stats updated with the
     rollout's returns (rl_games order), so the critic loss must match that reference."""
-    cfg = PPOConfig(
+    cfg = config(
         obs_mode=obs_mode,
         horizon=8,
         num_minibatches=1,
@@ -332,11 +179,11 @@ def test_first_minibatch_sees_the_collection_policy(obs_mode: str, rng) -> None:
         seed=int(rng.integers(1000)),
     )
     env = PointReachEnv(6, max_steps=5)
-    ppo = PPO.from_env(cfg, env)
+    learner = Learner.from_env(cfg, env)
     # give the input normaliser non-trivial statistics first
-    ppo.update(_fill(ppo, env))
-    storage = _fill(ppo, env)
-    vn = ppo.value_normalizer
+    _update(learner, _fill(learner, env))
+    storage = _fill(learner, env)
+    vn = learner.value_normalizer
     assert vn is not None
     count = vn.count.item()
     mean_old, var_old = vn.mean.item(), vn.var.item()
@@ -350,9 +197,9 @@ def test_first_minibatch_sees_the_collection_policy(obs_mode: str, rng) -> None:
     v_pred = (values - mean_old) / np.sqrt(var_old + vn.epsilon)
     anchor = (values - mean_new) / std_new
     r_n = (ret - mean_new) / std_new
-    clipped = anchor + np.clip(v_pred - anchor, -cfg.clip, cfg.clip)
+    clipped = anchor + np.clip(v_pred - anchor, -cfg.ppo.clip, cfg.ppo.clip)
     ref_critic = 0.5 * np.mean(np.maximum((v_pred - r_n) ** 2, (clipped - r_n) ** 2))
-    m = ppo.update(storage)
+    m = _update(learner, storage)
     assert m["ratio_mean"] == pytest.approx(1.0, abs=1e-5)
     assert m["kl"] == pytest.approx(0.0, abs=2e-5)
     assert m["clip_fraction"] == 0.0
@@ -361,53 +208,53 @@ def test_first_minibatch_sees_the_collection_policy(obs_mode: str, rng) -> None:
     assert set(METRIC_NAMES) <= set(m) and "explained_variance" in m and "lr" in m
 
 
-def _params(ppo: PPO) -> list[torch.Tensor]:
-    return [p.detach().clone() for p in ppo.model.parameters()]
+def _params(learner: Learner) -> list[torch.Tensor]:
+    return [p.detach().clone() for p in learner.model.parameters()]
 
 
 @pytest.mark.parametrize("device", DEVICES)
 @pytest.mark.parametrize("obs_mode", ["state", "pixels"])
 def test_update_is_deterministic_given_seed(obs_mode: str, device: str) -> None:
-    cfg = PPOConfig(obs_mode=obs_mode, horizon=8, num_minibatches=2, mini_epochs=2, seed=11)  # type: ignore[arg-type]
+    cfg = config(obs_mode=obs_mode, horizon=8, num_minibatches=2, mini_epochs=2, seed=11)  # type: ignore[arg-type]
     env = PointReachEnv(4, max_steps=6, seed=3, device=device)
-    a, b = PPO.from_env(cfg, env), PPO.from_env(cfg, env)
+    a, b = Learner.from_env(cfg, env), Learner.from_env(cfg, env)
     storage = _fill(a, env)
     with deterministic_cuda():
-        ma, mb = a.update(storage), b.update(storage)
+        ma, mb = _update(a, storage), _update(b, storage)
     assert ma == mb
     for pa, pb in zip(_params(a), _params(b), strict=True):
         assert torch.equal(pa, pb)
-    other = PPO.from_env(dataclasses.replace(cfg, seed=12), env)
+    other = Learner.from_env(cfg.replace(seed=12), env)
     with deterministic_cuda():
-        other.update(storage)
+        _update(other, storage)
     assert any(not torch.equal(x, y) for x, y in zip(_params(a), _params(other), strict=True))
 
 
 @pytest.mark.parametrize("device", DEVICES)
 @pytest.mark.parametrize("obs_mode", ["state", "pixels"])
 def test_resume_from_state_dict_is_exact(obs_mode: str, device: str) -> None:
-    cfg = PPOConfig(obs_mode=obs_mode, horizon=8, num_minibatches=2, mini_epochs=2, seed=4)  # type: ignore[arg-type]
+    cfg = config(obs_mode=obs_mode, horizon=8, num_minibatches=2, mini_epochs=2, seed=4)  # type: ignore[arg-type]
     env = PointReachEnv(4, max_steps=6, seed=3, device=device)
-    a = PPO.from_env(cfg, env)
+    a = Learner.from_env(cfg, env)
     with deterministic_cuda():
         s1 = _fill(a, env)
-        a.update(s1)
+        _update(a, s1)
         s2 = _fill(a, env)
         checkpoint = _roundtrip(a.state_dict())  # serialise now: state_dict tensors alias live state
         obs = {k: v.clone() for k, v in env.reset().items()}
-        ma = a.update(s2)
+        ma = _update(a, s2)
         act_a = a.act(obs)
 
-        b = PPO.from_env(dataclasses.replace(cfg, seed=99), env)  # different seed: all state from the checkpoint
-        b.load_state_dict(torch.load(checkpoint, weights_only=False))
-        assert b.iteration == 1
-        mb = b.update(s2)
+        b = Learner.from_env(cfg.replace(seed=99), env)  # different seed: all state from the checkpoint
+        b.load_state_dict(torch.load(checkpoint, weights_only=True))
+        assert b.updates == 1
+        mb = _update(b, s2)
     assert ma == mb
     for pa, pb in zip(_params(a), _params(b), strict=True):
         assert torch.equal(pa, pb)
     act_b = b.act(obs)
     assert torch.equal(act_a.actions, act_b.actions)
-    assert b.lr == a.lr and b.optimizer.param_groups[0]["lr"] is b._lr
+    assert b.lr == a.lr and b.optimizer.param_groups[0]["lr"] is b.lr_tensor
 
 
 def _roundtrip(obj: object):  # noqa: ANN202
@@ -420,59 +267,57 @@ def _roundtrip(obj: object):  # noqa: ANN202
 
 
 def test_update_changes_parameters_and_reports_metrics() -> None:
-    cfg = PPOConfig(obs_mode="pixels", horizon=8, num_minibatches=2, mini_epochs=2, network="fast")
+    cfg = config(obs_mode="pixels", horizon=8, num_minibatches=2, mini_epochs=2, network="fast")
     env = PointReachEnv(4)
-    ppo = PPO.from_env(cfg, env)
-    before = _params(ppo)
-    m = ppo.update(_fill(ppo, env))
+    learner = Learner.from_env(cfg, env)
+    before = _params(learner)
+    m = _update(learner, _fill(learner, env))
     assert all(np.isfinite(v) for k, v in m.items() if k != "explained_variance")
-    assert any(not torch.equal(x, y) for x, y in zip(before, _params(ppo), strict=True))
-    assert cfg.lr_min <= m["lr"] <= cfg.lr_max
-    assert ppo.model.normalizers["cpe"].count.item() == 8 * 4
+    assert any(not torch.equal(x, y) for x, y in zip(before, _params(learner), strict=True))
+    assert cfg.ppo.lr_min <= m["lr"] <= cfg.ppo.lr_max
+    assert learner.model.normalizers["cpe"].count.item() == 8 * 4
 
 
 def test_fixed_lr_schedule_keeps_lr() -> None:
-    cfg = PPOConfig(obs_mode="state", horizon=8, num_minibatches=2, mini_epochs=3, lr_schedule="fixed", lr=3e-4)
+    cfg = config(obs_mode="state", horizon=8, num_minibatches=2, mini_epochs=3, lr_schedule="fixed", lr=3e-4)
     env = PointReachEnv(4)
-    ppo = PPO.from_env(cfg, env)
-    m = ppo.update(_fill(ppo, env))
+    learner = Learner.from_env(cfg, env)
+    m = _update(learner, _fill(learner, env))
     assert m["lr"] == pytest.approx(3e-4)
 
 
 def test_learning_point_reach() -> None:
     """State-mode PPO on the toy env: the mean per-step reward (-distance) must improve
-    by at least 0.15 over 40 iterations (64 envs x 16 steps each), seed fixed."""
-    cfg = PPOConfig(obs_mode="state", horizon=16, num_minibatches=4, mini_epochs=5, seed=0, lr=1e-3)
+    by at least 0.15 over 40 iterations (64 envs x 16 steps each), seed fixed. (How long it takes is a benchmark's
+    business, not a test's.)"""
+    cfg = config(obs_mode="state", horizon=16, num_minibatches=4, mini_epochs=5, seed=0, lr=1e-3)
     env = PointReachEnv(64, max_steps=20, seed=0)
-    ppo = PPO.from_env(cfg, env)
-    runner = Runner(env, ppo)
-    t0 = time.perf_counter()
+    runner = Runner(env, Learner.from_env(cfg, env))
     rewards = []
     for _ in range(40):
         m = runner.train_iteration()
         rewards.append(m["episode/reward_mean"])
-    elapsed = time.perf_counter() - t0
     start, end = np.mean(rewards[:3]), np.mean(rewards[-3:])
-    print(f"reward {start:.3f} -> {end:.3f} in {elapsed:.1f} s; last metrics {m}")
+    print(f"reward {start:.3f} -> {end:.3f}; last metrics {m}")
     assert end - start > 0.15, rewards
-    assert elapsed < 30.0
 
 
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
 @pytest.mark.parametrize("obs_mode", ["pixels", "state"])
 def test_no_host_sync_in_rollout_and_update(obs_mode: str) -> None:
     """collect_rollout and update_no_sync never wait for the GPU (sync debug mode 'error')."""
-    cfg = PPOConfig(obs_mode=obs_mode, horizon=8, num_minibatches=2, mini_epochs=2)  # type: ignore[arg-type]
+    cfg = config(obs_mode=obs_mode, horizon=8, num_minibatches=2, mini_epochs=2)  # type: ignore[arg-type]
     env = PointReachEnv(16, max_steps=5, device="cuda")
-    ppo = PPO.from_env(cfg, env)
+    learner = Learner.from_env(cfg, env)
+    ppo = PPO(learner, env.num_envs)
     storage = ppo.make_storage()
     stats = EpisodeStats(env.num_envs, "cuda")
     obs = env.reset()
-    ppo.update(_fill(ppo, env))  # warm up (lazy CUDA init may sync)
+    ppo.update(_fill(learner, env))  # warm up (lazy CUDA init may sync)
     torch.cuda.synchronize()
     torch.cuda.set_sync_debug_mode("error")
     try:
-        obs = collect_rollout(env, ppo, storage, obs, stats)
+        obs = collect_rollout(env, learner, storage, obs, stats)
         metrics = ppo.update_no_sync(storage)
     finally:
         torch.cuda.set_sync_debug_mode("default")
@@ -480,48 +325,12 @@ def test_no_host_sync_in_rollout_and_update(obs_mode: str) -> None:
     assert np.isfinite(metrics["actor_loss"].item())
 
 
-def test_random_shift_crops_a_replicate_padded_image_per_sample(rng):
-    from monopick.rl.ppo import random_shift
-
-    images = torch.from_numpy(rng.integers(0, 256, (6, 3, 9, 11), dtype=np.uint8))
-    generator = torch.Generator().manual_seed(int(rng.integers(2**31)))
-    assert random_shift(images, 0, generator) is images
-    state = generator.get_state()
-    shifted = random_shift(images, 2, generator)
-    generator.set_state(state)
-    offsets = torch.randint(0, 5, (2, 6), generator=generator)
-    padded = torch.nn.functional.pad(images.float(), (2, 2, 2, 2), mode="replicate")
-    assert shifted.dtype == torch.uint8 and shifted.shape == images.shape
-    for b in range(6):
-        dy, dx = int(offsets[0, b]), int(offsets[1, b])
-        assert torch.equal(shifted[b], padded[b, :, dy : dy + 9, dx : dx + 11].to(torch.uint8)), b
-    assert not torch.equal(shifted, images)  # 25 offsets per image: identity for all 6 would be a bug
-
-
 # ------------------------------------------------------------ expert starts
-def test_weighted_losses_and_moments_match_reference_over_the_kept_entries(rng) -> None:
-    ratio, adv = rng.uniform(0.6, 1.4, 64), rng.normal(size=64)
-    v, old_v, ret = rng.normal(size=64), rng.normal(size=64), rng.normal(size=64)
-    keep = rng.random(64) < 0.6
-    w = t32(keep.astype(np.float64))
-    kept = [t32(x[keep]) for x in (ratio, adv, v, old_v, ret)]
-    for full, part in (
-        (surrogate_loss(t32(ratio), t32(adv), 0.2, w), surrogate_loss(kept[0], kept[1], 0.2)),
-        (value_loss(t32(v), t32(old_v), t32(ret), 0.2, True, w), value_loss(*kept[2:], 0.2)),
-    ):
-        assert float(full) == pytest.approx(float(part), rel=1e-5, abs=1e-6)
-    from monopick.rl.distributed import global_mean_std
-
-    mean, std = global_mean_std(t32(adv), w)
-    assert float(mean) == pytest.approx(adv[keep].mean(), abs=1e-6)
-    assert float(std) == pytest.approx(adv[keep].std(ddof=1), rel=1e-5)
-
-
 def test_update_ignores_the_transitions_of_weight_zero() -> None:
     """Garbage in the expert-driven transitions (weight 0) must not change the update at all."""
-    cfg = PPOConfig(obs_mode="state", horizon=8, num_minibatches=2, mini_epochs=2, seed=3)
+    cfg = config(obs_mode="state", horizon=8, num_minibatches=2, mini_epochs=2, seed=3)
     env = PointReachEnv(4, max_steps=6, seed=2)
-    storage = _fill(PPO.from_env(cfg, env), env)
+    storage = _fill(Learner.from_env(cfg, env), env)
     gen = torch.Generator().manual_seed(0)
     skipped = torch.rand(storage.weights.shape, generator=gen) < 0.4
     storage.weights.copy_((~skipped).float())
@@ -530,10 +339,10 @@ def test_update_ignores_the_transitions_of_weight_zero() -> None:
         s = _roundtrip_storage(storage)
         for x in (s.actions, s.log_probs, s.advantages, s.returns, s.values):
             x[skipped] += garbage
-        ppo = PPO.from_env(cfg, env)
-        ppo.value_normalizer = None  # its running stats read every return, by design
-        ppo.update(s)
-        results.append(_params(ppo))
+        learner = Learner.from_env(cfg, env)
+        learner.value_normalizer = None  # its running stats read every return, by design
+        _update(learner, s)
+        results.append(_params(learner))
     for a, b in zip(*results, strict=True):
         assert torch.equal(a, b)
 
@@ -580,19 +389,19 @@ def test_expert_starts_draw_share_and_lengths_and_count_down() -> None:
     assert torch.equal(starts.steps_left[100:], (before[100:] - 1).clamp_min(0))
     assert torch.equal(starts.aided[100:], aided[100:])
     again = ExpertStarts(_ConstantExpert(0.5), n, share=0.3, max_steps=5, seed=7, device="cpu")
-    again.load_state_dict(torch.load(state, weights_only=False))
+    again.load_state_dict(torch.load(state, weights_only=True))
     again.advance(done)  # the same draws from the checkpoint, whatever the seed
     assert torch.equal(again.steps_left, starts.steps_left) and torch.equal(again.aided, starts.aided)
 
 
 def test_runner_with_expert_starts_drives_weights_and_counts_only_unaided_episodes() -> None:
-    cfg = PPOConfig(obs_mode="state", horizon=10, num_minibatches=2, mini_epochs=1, seed=2, expert_starts=0.5,
+    cfg = config(obs_mode="state", horizon=10, num_minibatches=2, mini_epochs=1, seed=2, expert_starts=0.5,
                     expert_start_steps=4)  # fmt: skip
     env = PointReachEnv(16, max_steps=6, seed=1, record=True)
     with pytest.raises(ConfigError, match="needs an expert"):
-        Runner(env, PPO.from_env(cfg, env))
+        Runner(env, Learner.from_env(cfg, env))
     expert = _ConstantExpert(0.75)
-    runner = Runner(env, PPO.from_env(cfg, env), expert)
+    runner = Runner(env, Learner.from_env(cfg, env), expert)
     runner.reset()
     assert runner.starts is not None
     drove = [runner.starts.steps_left > 0]
@@ -608,9 +417,9 @@ def test_runner_with_expert_starts_drives_weights_and_counts_only_unaided_episod
         return out
 
     env.step = step
-    runner.obs = collect_rollout(env, runner.ppo, runner.storage, runner.obs, runner.stats, runner.starts)
+    runner.obs = collect_rollout(env, runner.learner, runner.storage, runner.obs, runner.stats, runner.starts)
     weights = runner.storage.weights
-    assert 0 < weights.mean() < 1 and expert.calls == cfg.horizon
+    assert 0 < weights.mean() < 1 and expert.calls == cfg.update.horizon
     assert torch.equal(weights[0], (~drove[0]).float())
 
     stats = EpisodeStats(2)
@@ -618,12 +427,3 @@ def test_runner_with_expert_starts_drives_weights_and_counts_only_unaided_episod
     stats.update(torch.tensor([1.0, 5.0]), done, torch.tensor([False, False]), None, torch.tensor([True, False]))
     out = stats.pop()
     assert out["episodes"] == 1 and out["episode_return"] == 1.0 and out["reward_mean"] == 1.0
-
-
-def test_expert_starts_config_is_validated() -> None:
-    with pytest.raises(ConfigError, match="expert_starts"):
-        PPOConfig(expert_starts=1.0)
-    with pytest.raises(ConfigError, match="DAgger"):
-        PPOConfig(expert_starts=0.5, teacher="expert")
-    with pytest.raises(ConfigError, match="expert_start_steps"):
-        PPOConfig(expert_start_steps=0)

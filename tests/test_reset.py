@@ -4,33 +4,56 @@ import numpy as np
 import warp as wp
 
 from monopick import EnvConfig
-from monopick.env import reset_params
+from monopick.kernel_params import reset_params
+from monopick.kernels.episode import EpisodeCounters
 from monopick.kernels.reset import reset_worlds
 from monopick.scene import build_scene, default_joint_q
 
 
+def poisoned_counters(n: int) -> EpisodeCounters:
+    counters = EpisodeCounters()
+    counters.steps = wp.full(n, 77, dtype=wp.int32, device="cpu")
+    counters.return_sum = wp.full(n, np.nan, dtype=float, device="cpu")
+    for name in ("grasped", "lifted_aligned", "stacked"):
+        setattr(counters, name, wp.full(n, True, dtype=wp.bool, device="cpu"))
+    counters.episode_count = wp.zeros(n, dtype=wp.int32, device="cpu")
+    counters.physics_resets = wp.full(n, 5, dtype=wp.int32, device="cpu")
+    return counters
+
+
 def run_resets(n, seed, rounds, cfg, index, done=None):
-    params = reset_params(cfg, index)
+    params = reset_params(cfg)
     params.seed = seed
     done = wp.array(np.ones(n, bool) if done is None else done, dtype=wp.bool, device="cpu")
-    count = wp.zeros(n, dtype=wp.int32, device="cpu")
+    counters = poisoned_counters(n)
+    first = wp.full(n, True, dtype=wp.bool, device="cpu")
     q = wp.full(n * index.coords_per_world, np.nan, dtype=float, device="cpu")
     qd = wp.full(n * index.dofs_per_world, np.nan, dtype=float, device="cpu")
     target = wp.full(n * index.coords_per_world, np.nan, dtype=float, device="cpu")
     target_qd = wp.full(n * index.dofs_per_world, np.nan, dtype=float, device="cpu")
-    flags = [wp.zeros(n, dtype=t, device="cpu") for t in (wp.int32, float, wp.bool, wp.bool, wp.bool)]
     default_q = wp.array(default_joint_q(cfg.scene), dtype=float, device="cpu")
     samples = []
     for _ in range(rounds):
         wp.launch(
             reset_worlds,
             dim=n,
-            inputs=[done, default_q, params],
-            outputs=[count, q, qd, target, target_qd, *flags],
+            inputs=[done, default_q, params, index.layout()],
+            outputs=[counters, first, q, qd, target, target_qd],
             device="cpu",
         )
         samples.append(q.numpy().reshape(n, index.coords_per_world).copy())
-    return np.stack(samples), qd.numpy(), count.numpy()
+    reset = done.numpy()
+    assert (first.numpy() == reset).all()
+    assert (counters.steps.numpy() == np.where(reset, 0, 77)).all()
+    assert (np.isnan(counters.return_sum.numpy()) == ~reset).all()
+    for name in ("grasped", "lifted_aligned", "stacked"):
+        assert (getattr(counters, name).numpy() == ~reset).all(), name
+    assert (counters.physics_resets.numpy() == 5).all()  # a life-long count: resets leave it
+    robot = list(index.arm_dofs + index.finger_dofs)
+    q_now, target_now = (a.numpy().reshape(n, index.coords_per_world) for a in (q, target))
+    np.testing.assert_array_equal(target_now[reset][:, robot], q_now[reset][:, robot])  # the drives hold the reset pose
+    assert np.isnan(np.delete(target_now, robot, axis=1)).all()  # the cubes' coordinates are no drive targets
+    return np.stack(samples), qd.numpy(), counters.episode_count.numpy()
 
 
 def test_reset_ranges_and_separation_hold():

@@ -4,8 +4,9 @@ import numpy as np
 import warp as wp
 
 from monopick import EnvConfig
-from monopick.env import reward_params
-from monopick.kernels.reward import compute_reward
+from monopick.kernel_params import reward_params
+from monopick.kernels.layout import WorldLayout
+from monopick.kernels.reward import RewardTerms, compute_reward
 
 BODIES = 6  # a, b, c, d, e and one unused body per world, to check the world stride
 A, B, C, D, E = range(5)
@@ -53,17 +54,23 @@ def test_reward_kernel_matches_float64_reference(rng):
     body_q[..., :3] = p
     body_q[..., 6] = 1.0
     params = reward_params(cfg)
-    outputs = [wp.full(n, np.nan, dtype=float, device="cpu") for _ in range(5)]  # poison
+    layout = WorldLayout()
+    layout.bodies_per_world = BODIES
+    layout.white_body, layout.purple_body, layout.left_tip_body, layout.right_tip_body, layout.grip_body = A, B, C, D, E
+    names = ("r_dis", "r_lif", "r_ali", "r_sta", "reward")
+    terms = RewardTerms()
+    for name in names:
+        setattr(terms, name, wp.full(n, np.nan, dtype=float, device="cpu"))  # poison
     wp.launch(
         compute_reward,
         dim=n,
-        inputs=[wp.array(body_q.reshape(-1, 7), dtype=wp.transform, device="cpu"), BODIES, A, B, C, D, E, params],
-        outputs=outputs,
+        inputs=[wp.array(body_q.reshape(-1, 7), dtype=wp.transform, device="cpu"), layout, params],
+        outputs=[terms],
         device="cpu",
     )
     reference = algorithm3(p.astype(np.float32).astype(np.float64), cfg)
-    names = ("r_dis", "r_lif", "r_ali", "r_sta", "reward")
-    for name, got, want in zip(names, outputs, reference, strict=True):
-        np.testing.assert_allclose(got.numpy(), want, atol=2e-5 * max(1.0, np.abs(want).max()), err_msg=name)
+    for name, want in zip(names, reference, strict=True):
+        got = getattr(terms, name).numpy()
+        np.testing.assert_allclose(got, want, atol=2e-5 * max(1.0, np.abs(want).max()), err_msg=name)
     # every branch was exercised
     assert (reference[2] > 0).sum() > 10 and (reference[3] > 0).sum() > 10 and (reference[1] > 0).sum() > 100

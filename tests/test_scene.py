@@ -46,3 +46,42 @@ def test_pytorch_kinematics_matches_newton_bodies(rng):
         pk_rot = fk[name].get_matrix()[:, :3, :3].numpy()
         newton_rot = np.stack([np.array(wp.quat_to_matrix(wp.quat(*q))).reshape(3, 3) for q in body_q[:, body, 3:]])
         np.testing.assert_allclose(newton_rot, pk_rot, atol=1e-4, err_msg=name)
+
+
+def test_pytorch_kinematics_jacobian_matches_finite_differences_of_newtons_fk(rng):
+    """The IK's Jacobian (pytorch-kinematics, float32 as the env runs it) against central differences of the grip
+    site's pose under Newton's forward kinematics, in float64 arithmetic on float32 poses."""
+    worlds, h = 6, 2e-3
+    model, index = build_scene(worlds * 12, device="cpu")
+    arm = rng.uniform(-np.pi, np.pi, size=(worlds, 6))
+    q = model.joint_q.numpy().reshape(worlds, 12, index.coords_per_world).astype(np.float64)
+    q[..., 0:6] = arm[:, None, :]
+    for j in range(6):  # poses 2j and 2j + 1 of each world: joint j moved by +h and -h
+        q[:, 2 * j, j] += h
+        q[:, 2 * j + 1, j] -= h
+    state = model.state()
+    newton.eval_fk(model, wp.array(q.ravel(), dtype=float), model.joint_qd, state)
+    grip = state.body_q.numpy().reshape(worlds, 12, index.bodies_per_world, 7)[:, :, index.grip_site]
+    grip = grip.astype(np.float64)
+    position, rotation = grip[..., :3], np.array([[quat_matrix(x[3:]) for x in w] for w in grip])
+    linear = (position[:, 0::2] - position[:, 1::2]) / (2 * h)  # (worlds, 6 joints, 3)
+    turn = np.einsum("wjab,wjcb->wjac", rotation[:, 0::2], rotation[:, 1::2])  # R(q + h) R(q - h)^T
+    angular = np.stack([turn[..., 2, 1] - turn[..., 1, 2], turn[..., 0, 2] - turn[..., 2, 0],
+                        turn[..., 1, 0] - turn[..., 0, 1]], axis=-1) / 2 / (2 * h)  # fmt: skip
+    from monopick.kinematics import GripKinematics
+
+    _, _, jacobian = GripKinematics("cpu").pose_and_jacobian(torch.tensor(arm, dtype=torch.float32))
+    reference = np.concatenate([linear, angular], axis=2).transpose(0, 2, 1)  # (worlds, 6 rows, 6 joints)
+    np.testing.assert_allclose(jacobian.numpy(), reference, atol=2e-3)
+    assert np.abs(reference).max() > 0.5  # the poses reach: the comparison is not between zeros
+
+
+def quat_matrix(xyzw: np.ndarray) -> np.ndarray:
+    x, y, z, w = xyzw / np.linalg.norm(xyzw)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )

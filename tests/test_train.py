@@ -5,7 +5,10 @@ import csv
 import pytest
 import torch
 
-from monopick.train import CSV_COLUMNS, PRESETS, _configs, load_checkpoint, main, parse_args, train
+from monopick.train import _configs, main, parse_args, train
+from monopick.training.checkpoints import load_checkpoint
+from monopick.training.presets import PRESETS
+from monopick.training.runlog import CSV_COLUMNS
 
 SMOKE = ["--preset", "cpu-smoke", "--quiet", "--num-envs", "2", "--image-size", "32"]
 
@@ -30,8 +33,8 @@ def test_resume_continues_exactly_like_an_uninterrupted_run(tmp_path, monkeypatc
     for ra, rb in zip(a, b, strict=True):
         for key in (*compared, "actor_loss", "critic_loss", "kl", "entropy", "lr"):
             assert ra[key] == rb[key], (ra["iteration"], key)
-    pa = load_checkpoint(straight / "checkpoint.pt")["ppo"]["model"]
-    pb = load_checkpoint(resumed / "checkpoint.pt")["ppo"]["model"]
+    pa = load_checkpoint(straight / "checkpoint.pt")["learner"]["model"]
+    pb = load_checkpoint(resumed / "checkpoint.pt")["learner"]["model"]
     assert all(torch.equal(pa[k], pb[k]) for k in pa)
     assert (resumed / "reward.png").stat().st_size > 0 and (resumed / "losses.png").stat().st_size > 0
     assert (resumed / "policy.pt").is_file()
@@ -39,10 +42,10 @@ def test_resume_continues_exactly_like_an_uninterrupted_run(tmp_path, monkeypatc
 
 @pytest.mark.parametrize("name", sorted(PRESETS))
 def test_every_preset_gives_valid_configs_with_its_settings(name):
-    env_cfg, ppo_cfg, iterations = _configs(parse_args(["--preset", name]))
+    env_cfg, learner_cfg, iterations = _configs(parse_args(["--preset", name]))
     preset = PRESETS[name]
     assert iterations == preset["iterations"]
-    assert {k: getattr(ppo_cfg, k) for k in preset["ppo"]} == preset["ppo"]
+    assert {k: learner_cfg.to_flat()[k] for k in preset["ppo"]} == preset["ppo"]
     assert {k: getattr(env_cfg, k) for k in preset["env"]} == preset["env"]
 
 
@@ -51,10 +54,12 @@ def test_every_preset_gives_valid_configs_with_its_settings(name):
     [
         (["--preset", "nope"], "unknown preset"),
         ([*SMOKE, "--ppo-num-minibatches", "3"], "must divide"),
-        ([*SMOKE, "--num-envs", "0"], "num_envs"),
-        ([*SMOKE, "--iterations", "0"], "iterations"),
-        ([*SMOKE, "--reward-alpha", "-1"], "reward_alpha"),
-        ([*SMOKE, "--reward-alpha", "nan"], "reward_alpha"),
+        ([*SMOKE, "--num-envs", "0"], "argument --num-envs: must be >= 1, got 0"),
+        ([*SMOKE, "--iterations", "0"], "argument --iterations: must be >= 1"),
+        ([*SMOKE, "--image-size", "4"], "--image-size must be in [8, 1024]"),
+        ([*SMOKE, "--max-minutes", "-1"], "argument --max-minutes"),
+        ([*SMOKE, "--reward-alpha", "-1"], "--reward-alpha"),
+        ([*SMOKE, "--reward-alpha", "nan"], "--reward-alpha"),
     ],
 )
 def test_bad_runs_fail_before_training(tmp_path, capsys, argv, message):

@@ -1,21 +1,18 @@
-"""PPO hyper-parameters, their command-line flags and override handling.
+"""Learner settings, one frozen dataclass per concern, and their flat command-line flags.
 
-Every field of :class:`PPOConfig` carries a docstring right under it (CleanRL
-style). That docstring is the *only* place the help text lives: :func:`field_help`
-parses the class source with :mod:`ast` and :func:`add_config_arguments` turns the
-fields into argparse flags (type, default, choices from ``Literal[...]`` hints,
-help from the docstring).
+:class:`TrainConfig` gathers :class:`ModelConfig` (what the networks read and look like), :class:`UpdateConfig`
+(rollout length and gradient steps, shared by PPO and DAgger), :class:`PPOConfig` (PPO's losses, returns and lr
+schedule), :class:`ExpertStartsConfig` (PPO's start-state curriculum) and :class:`DaggerConfig` (imitation of the
+scripted expert). Every field carries a docstring right under it (CleanRL style), and field names are unique across
+the groups, so a config also reads and writes as one flat dict (:meth:`TrainConfig.to_flat`; checkpoints store that).
+Defaults follow the paper's rl_games configuration (adaptive-KL learning rate, ``value_coef`` 4, bounds loss ...).
 
-Defaults follow the paper's rl_games configuration (adaptive-KL learning rate,
-``critic_coef`` 4, bounds loss, value normalisation ...).
-
-Typical use::
-
-    parser = argparse.ArgumentParser()
-    add_config_arguments(parser)               # --lr, --horizon, --clip-value/--no-clip-value ...
-    cfg = config_from_args(parser.parse_args())
-    cfg = apply_overrides(cfg, {"lr": "3e-4"})  # strings are parsed with the field's type
-    cfg.minibatch_size(num_envs)               # ValueError unless num_minibatches divides T*N
+Flags: :func:`add_config_arguments` adds one ``--<prefix><field>`` flag per field to an argparse parser (type and
+``Literal`` choices from the hints, help from the docstrings read with :mod:`ast`, bools as ``--x/--no-x``).
+tyro does this from dataclasses too, but builds the whole parser itself, with nested ``--ppo.model.frame-stack``
+names; ``monopick train`` needs these flags inside its own parser beside env and run flags, under the flat
+``--ppo-*`` names that scripts, checkpoints and the resume checks use, with a preset's values as the defaults its
+``--help`` shows. That is what the generator here does, in fewer lines than the glue tyro would need.
 """
 
 from __future__ import annotations
@@ -27,32 +24,37 @@ import functools
 import inspect
 import textwrap
 import typing
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, field
 from typing import Any, Literal
 
 __all__ = [
-    "PPOConfig",
     "ConfigError",
-    "field_help",
+    "ModelConfig",
+    "UpdateConfig",
+    "PPOConfig",
+    "ExpertStartsConfig",
+    "DaggerConfig",
+    "TrainConfig",
     "add_config_arguments",
     "config_from_args",
-    "config_to_argv",
-    "apply_overrides",
+    "field_help",
 ]
 
 
 class ConfigError(ValueError):
-    """Raised for an invalid value or an unknown field of :class:`PPOConfig`."""
+    """Raised for an invalid value or an unknown field of a learner config."""
+
+
+def _require(ok: bool, message: str) -> None:
+    if not ok:
+        raise ConfigError(message)
 
 
 @dataclass(frozen=True)
-class PPOConfig:
-    """Hyper-parameters of the PPO learner (network, rollout and optimisation)."""
+class ModelConfig:
+    """The actor-critic networks: their inputs and their shape."""
 
-    # ---------------------------------------------------------------- general
-    seed: int = 0
-    """seed of the network initialisation, action sampling and minibatch permutations"""
     obs_mode: Literal["pixels", "state"] = "pixels"
     """'pixels': CNN on obs['rgb'] + FC on obs['cpe'] (the paper); 'state': MLP on obs['state']"""
     network: Literal["paper", "fast", "keypoints"] = "paper"
@@ -66,28 +68,54 @@ class PPOConfig:
     """pixels mode: how many of the latest eye-in-hand images the CNN sees, stacked on channels (1 = the paper)"""
     frame_stride: int = 1
     """pixels mode: steps between stacked images (the CNN sees steps t, t-s, ..., t-(frame_stack-1)s)"""
-    augment_shift: int = 0
-    """pixels mode: in the update, shift each image by up to this many pixels (replicate padding; 0 = off)"""
     init_log_std: float = 0.0
     """initial value of the learned, state-independent log standard deviation of the Gaussian policy"""
+    normalize_input: bool = True
+    """normalise low-dim inputs (cpe, state) with running mean/std; images are only scaled to [0, 1]"""
 
-    # ---------------------------------------------------------------- rollout
+    def __post_init__(self) -> None:
+        _require(self.frame_stack >= 1, f"frame_stack must be >= 1, got {self.frame_stack}")
+        _require(self.frame_stride >= 1, f"frame_stride must be >= 1, got {self.frame_stride}")
+        _require(
+            not self.asymmetric_critic or self.obs_mode == "pixels",
+            "asymmetric_critic only makes sense with obs_mode='pixels'",
+        )
+
+
+@dataclass(frozen=True)
+class UpdateConfig:
+    """How much is collected per iteration and how it is fitted (PPO and DAgger alike)."""
+
     horizon: int = 32
     """number of environment steps per environment in one rollout (T)"""
-    gamma: float = 0.99
-    """discount factor"""
-    gae_lambda: float = 0.95
-    """lambda of generalised advantage estimation"""
-    value_bootstrap: bool = True
-    """on time-outs add gamma * V(s_t) * truncated to the reward (V of the pre-step observation, rl_games style)"""
-
-    # ----------------------------------------------------------- optimisation
     mini_epochs: int = 5
     """number of passes over the rollout per update"""
     num_minibatches: int = 4
     """number of minibatches per pass; must divide horizon * num_envs"""
     lr: float = 5e-4
     """initial Adam learning rate"""
+    max_grad_norm: float = 1.0
+    """clip the global gradient norm to this value (<= 0 disables)"""
+    augment_shift: int = 0
+    """pixels mode: in the update, shift each image by up to this many pixels (replicate padding; 0 = off)"""
+
+    def __post_init__(self) -> None:
+        for name in ("horizon", "mini_epochs", "num_minibatches"):
+            _require(getattr(self, name) >= 1, f"{name} must be >= 1, got {getattr(self, name)}")
+        _require(self.lr > 0, f"lr must be > 0, got {self.lr}")
+        _require(self.augment_shift >= 0, f"augment_shift must be >= 0, got {self.augment_shift}")
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    """PPO's returns, losses and learning-rate schedule."""
+
+    gamma: float = 0.99
+    """discount factor"""
+    gae_lambda: float = 0.95
+    """lambda of generalised advantage estimation"""
+    value_bootstrap: bool = True
+    """on time-outs add gamma * V(s_t) * truncated to the reward (V of the pre-step observation, rl_games style)"""
     lr_schedule: Literal["adaptive", "fixed"] = "adaptive"
     """'adaptive': KL-adaptive learning rate changed after every minibatch; 'fixed': constant lr"""
     kl_threshold: float = 0.008
@@ -110,16 +138,29 @@ class PPOConfig:
     """coefficient of the penalty on the action mean outside [-soft_bound, soft_bound]"""
     soft_bound: float = 1.1
     """the bounds loss penalises sum((mu - soft_bound)_+^2 + (-soft_bound - mu)_+^2)"""
-    max_grad_norm: float = 1.0
-    """clip the global gradient norm to this value (<= 0 disables)"""
-    normalize_input: bool = True
-    """normalise low-dim inputs (cpe, state) with running mean/std; images are only scaled to [0, 1]"""
     normalize_value: bool = True
     """the critic predicts values normalised by running mean/std of the returns"""
     normalize_advantage: bool = True
     """normalise advantages to zero mean, unit std within each minibatch"""
 
-    # -------------------------------------------------------- expert starts (PPO)
+    def __post_init__(self) -> None:
+        _require(0.0 < self.gamma <= 1.0, f"gamma must be in (0, 1], got {self.gamma}")
+        _require(0.0 <= self.gae_lambda <= 1.0, f"gae_lambda must be in [0, 1], got {self.gae_lambda}")
+        _require(
+            0.0 < self.lr_min <= self.lr_max,
+            f"need 0 < lr_min <= lr_max, got lr_min={self.lr_min}, lr_max={self.lr_max}",
+        )
+        _require(
+            self.kl_threshold > 0 and self.lr_factor > 1.0,
+            f"need kl_threshold > 0 and lr_factor > 1, got {self.kl_threshold}, {self.lr_factor}",
+        )
+        _require(self.clip > 0, f"clip must be > 0, got {self.clip}")
+
+
+@dataclass(frozen=True)
+class ExpertStartsConfig:
+    """PPO's start-state curriculum (:mod:`monopick.rl.starts`)."""
+
     expert_starts: float = 0.0
     """PPO: this share of the episodes begins with the scripted expert driving for a random number of steps (a
     start-state curriculum, monopick.rl.starts); those steps are not trained on, and the success rates count only
@@ -127,7 +168,15 @@ class PPOConfig:
     expert_start_steps: int = 60
     """PPO: the longest expert start [policy steps]; each one draws its length uniformly from 1 to this"""
 
-    # -------------------------------------------------------- teacher (DAgger)
+    def __post_init__(self) -> None:
+        _require(0.0 <= self.expert_starts < 1.0, f"expert_starts must be in [0, 1), got {self.expert_starts}")
+        _require(self.expert_start_steps >= 1, f"expert_start_steps must be >= 1, got {self.expert_start_steps}")
+
+
+@dataclass(frozen=True)
+class DaggerConfig:
+    """Training the actor by DAgger on the scripted expert instead of PPO (:mod:`monopick.rl.dagger`)."""
+
     teacher: Literal["none", "expert"] = "none"
     """'expert': train the actor by DAgger on the scripted expert instead of PPO; it regresses the expert's action
     (MSE, mini_epochs x num_minibatches Adam steps per iteration, lr as teacher_lr_decay says) on the states its own
@@ -149,229 +198,190 @@ class PPOConfig:
     """DAgger: the lr at the end of teacher_lr_decay, as a fraction of lr, in (0, 1]"""
 
     def __post_init__(self) -> None:
-        hints = _type_hints()
-        for f in dataclasses.fields(self):
-            value = getattr(self, f.name)
-            choices = _literal_choices(hints[f.name])
-            if choices is not None and value not in choices:
-                raise ConfigError(f"{f.name}={value!r} is not one of {list(choices)}")
-        positive_ints = (
-            "horizon",
-            "mini_epochs",
-            "num_minibatches",
-            "frame_stack",
-            "frame_stride",
-            "teacher_iterations",
-            "expert_start_steps",
+        _require(self.teacher_iterations >= 1, f"teacher_iterations must be >= 1, got {self.teacher_iterations}")
+        for name in ("teacher_floor", "teacher_holdout"):
+            _require(0.0 <= getattr(self, name) < 1.0, f"{name} must be in [0, 1), got {getattr(self, name)}")
+        _require(self.teacher_lr_decay >= 0, f"teacher_lr_decay must be >= 0 iterations, got {self.teacher_lr_decay}")
+        _require(0.0 < self.teacher_lr_final <= 1.0, f"teacher_lr_final must be in (0, 1], got {self.teacher_lr_final}")
+
+
+GROUPS = {
+    "model": ModelConfig,
+    "update": UpdateConfig,
+    "ppo": PPOConfig,
+    "starts": ExpertStartsConfig,
+    "dagger": DaggerConfig,
+}
+"""The groups of :class:`TrainConfig` by attribute name."""
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Everything a learner is built from: a seed and one config per concern."""
+
+    seed: int = 0
+    """seed of the network initialisation, action sampling and minibatch permutations"""
+    model: ModelConfig = field(default_factory=ModelConfig)
+    update: UpdateConfig = field(default_factory=UpdateConfig)
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+    starts: ExpertStartsConfig = field(default_factory=ExpertStartsConfig)
+    dagger: DaggerConfig = field(default_factory=DaggerConfig)
+
+    def __post_init__(self) -> None:
+        _require(
+            self.starts.expert_starts == 0 or self.dagger.teacher == "none",
+            "expert_starts is a PPO curriculum: it cannot be combined with teacher='expert' (DAgger)",
         )
-        if self.expert_starts > 0 and self.teacher != "none":
-            raise ConfigError("expert_starts is a PPO curriculum: it cannot be combined with teacher='expert' (DAgger)")
-        for name in ("teacher_floor", "teacher_holdout", "expert_starts"):
-            if not 0.0 <= getattr(self, name) < 1.0:
-                raise ConfigError(f"{name} must be in [0, 1), got {getattr(self, name)}")
-        if self.augment_shift < 0:
-            raise ConfigError(f"augment_shift must be >= 0, got {self.augment_shift}")
-        if self.teacher_lr_decay < 0:
-            raise ConfigError(f"teacher_lr_decay must be >= 0 iterations, got {self.teacher_lr_decay}")
-        if not 0.0 < self.teacher_lr_final <= 1.0:
-            raise ConfigError(f"teacher_lr_final must be in (0, 1], got {self.teacher_lr_final}")
-        for name in positive_ints:
-            if int(getattr(self, name)) < 1:
-                raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
-        if not 0.0 < self.gamma <= 1.0:
-            raise ConfigError(f"gamma must be in (0, 1], got {self.gamma}")
-        if not 0.0 <= self.gae_lambda <= 1.0:
-            raise ConfigError(f"gae_lambda must be in [0, 1], got {self.gae_lambda}")
-        if not 0.0 < self.lr_min <= self.lr_max:
-            raise ConfigError(f"need 0 < lr_min <= lr_max, got lr_min={self.lr_min}, lr_max={self.lr_max}")
-        if self.lr <= 0:
-            raise ConfigError(f"lr must be > 0, got {self.lr}")
-        if self.kl_threshold <= 0 or self.lr_factor <= 1.0:
-            raise ConfigError(f"need kl_threshold > 0 and lr_factor > 1, got {self.kl_threshold}, {self.lr_factor}")
-        if self.clip <= 0:
-            raise ConfigError(f"clip must be > 0, got {self.clip}")
-        if self.asymmetric_critic and self.obs_mode != "pixels":
-            raise ConfigError("asymmetric_critic only makes sense with obs_mode='pixels'")
 
     def batch_size(self, num_envs: int) -> int:
         """Number of transitions in one rollout: ``horizon * num_envs``."""
-        return self.horizon * int(num_envs)
+        return self.update.horizon * int(num_envs)
 
     def minibatch_size(self, num_envs: int) -> int:
-        """Transitions per minibatch; raises :class:`ConfigError` (a ValueError) unless
-        ``num_minibatches`` divides ``horizon * num_envs``."""
-        batch = self.batch_size(num_envs)
-        if num_envs < 1 or batch % self.num_minibatches != 0:
-            raise ConfigError(
-                f"num_minibatches={self.num_minibatches} must divide the batch "
-                f"horizon*num_envs = {self.horizon}*{num_envs} = {batch}"
+        """Transitions per minibatch; :class:`ConfigError` unless ``num_minibatches`` divides the batch."""
+        batch, parts = self.batch_size(num_envs), self.update.num_minibatches
+        _require(
+            num_envs >= 1 and batch % parts == 0,
+            f"num_minibatches={parts} must divide the batch horizon*num_envs = "
+            f"{self.update.horizon}*{num_envs} = {batch}",
+        )
+        return batch // parts
+
+    def to_flat(self) -> dict[str, Any]:
+        """Every field by its (unique) name, groups flattened: plain types, for checkpoints and logs."""
+        flat: dict[str, Any] = {"seed": self.seed}
+        for group in GROUPS:
+            flat.update(dataclasses.asdict(getattr(self, group)))
+        return flat
+
+    @classmethod
+    def from_flat(cls, values: Mapping[str, Any]) -> TrainConfig:
+        """The config whose fields take ``values`` (flat names, as :meth:`to_flat` writes; missing ones default;
+        strings are parsed with the field's type). :class:`ConfigError` names unknown fields."""
+        return TrainConfig().replace(**values)
+
+    def replace(self, **values: Any) -> TrainConfig:
+        """A copy with the flat-named fields replaced (strings parsed with the field's type), validated anew."""
+        unknown = sorted(set(values) - set(_FIELDS))
+        _require(not unknown, f"unknown learner config field(s) {unknown}; valid fields: {sorted(_FIELDS)}")
+        coerced = {name: _coerce(name, value) for name, value in values.items()}
+        groups = {
+            group: dataclasses.replace(
+                getattr(self, group), **{k: v for k, v in coerced.items() if _FIELDS[k] == group}
             )
-        return batch // self.num_minibatches
-
-    def to_dict(self) -> dict[str, Any]:
-        """Plain dict of all fields (for checkpoints and logging)."""
-        return dataclasses.asdict(self)
+            for group in GROUPS
+        }
+        return TrainConfig(seed=coerced.get("seed", self.seed), **groups)
 
 
-# --------------------------------------------------------------------- helpers
+# --------------------------------------------------------------------- fields
+def _fields() -> dict[str, str | None]:
+    """Flat field name -> its group (``None`` for the top-level seed)."""
+    names: dict[str, str | None] = {"seed": None}
+    for group, cls in GROUPS.items():
+        for f in dataclasses.fields(cls):
+            if f.name in names:
+                raise RuntimeError(f"learner config field {f.name!r} appears twice")
+            names[f.name] = group
+    return names
+
+
+_FIELDS = _fields()
+
+
 @functools.cache
-def _type_hints() -> dict[str, Any]:
-    return typing.get_type_hints(PPOConfig)
+def _hints() -> dict[str, Any]:
+    hints = {"seed": int}
+    for cls in GROUPS.values():
+        hints.update(typing.get_type_hints(cls))
+    return hints
 
 
-def _literal_choices(hint: Any) -> tuple[Any, ...] | None:
-    if typing.get_origin(hint) is Literal:
-        return typing.get_args(hint)
-    return None
+def _iter_fields() -> Iterator[tuple[str, type]]:
+    yield "seed", TrainConfig
+    for cls in GROUPS.values():
+        for f in dataclasses.fields(cls):
+            yield f.name, cls
+
+
+def _choices(hint: Any) -> tuple[Any, ...] | None:
+    return typing.get_args(hint) if typing.get_origin(hint) is Literal else None
 
 
 def _base_type(hint: Any) -> type:
-    choices = _literal_choices(hint)
-    if choices is not None:
-        return type(choices[0])
-    if hint in (bool, int, float, str):
-        return hint
-    raise TypeError(f"unsupported config field type {hint!r}")
+    choices = _choices(hint)
+    return type(choices[0]) if choices is not None else hint
+
+
+def _docstrings(cls: type) -> dict[str, str]:
+    """Field name -> the docstring written under it in ``cls``'s body."""
+    try:
+        body = ast.parse(textwrap.dedent(inspect.getsource(cls))).body[0].body  # type: ignore[attr-defined]
+    except (OSError, TypeError):  # no source (a frozen app): no help text
+        return {}
+    return {
+        stmt.target.id: " ".join(nxt.value.value.split())
+        for stmt, nxt in zip(body, body[1:], strict=False)
+        if isinstance(stmt, ast.AnnAssign) and isinstance(stmt.target, ast.Name)
+        and isinstance(nxt, ast.Expr) and isinstance(nxt.value, ast.Constant) and isinstance(nxt.value.value, str)
+    }  # fmt: skip
 
 
 @functools.cache
 def field_help() -> dict[str, str]:
-    """Map field name -> the docstring written under it in the class body (via ``ast``).
-
-    Returns an empty string for a field without docstring (the test-suite checks that
-    none is missing)."""
-    helps = {f.name: "" for f in dataclasses.fields(PPOConfig)}
-    try:
-        source = textwrap.dedent(inspect.getsource(PPOConfig))
-    except (OSError, TypeError):  # source not available (frozen app): no help text
-        return helps
-    cls = ast.parse(source).body[0]
-    assert isinstance(cls, ast.ClassDef)
-    body = cls.body
-    for stmt, nxt in zip(body, body[1:], strict=False):
-        if (
-            isinstance(stmt, ast.AnnAssign)
-            and isinstance(stmt.target, ast.Name)
-            and isinstance(nxt, ast.Expr)
-            and isinstance(nxt.value, ast.Constant)
-            and isinstance(nxt.value.value, str)
-        ):
-            helps[stmt.target.id] = " ".join(nxt.value.value.split())
+    """Flat field name -> its docstring ('' where there is none; a test checks that none is missing)."""
+    helps = {name: "" for name in _FIELDS}
+    for cls in {cls for _, cls in _iter_fields()}:
+        helps.update({k: v for k, v in _docstrings(cls).items() if k in helps})
     return helps
 
 
-def _parse_bool(text: str) -> bool:
-    low = text.strip().lower()
-    if low in ("1", "true", "yes", "y", "on"):
-        return True
-    if low in ("0", "false", "no", "n", "off"):
-        return False
-    raise ConfigError(f"cannot parse {text!r} as a bool")
-
-
 def _coerce(name: str, value: Any) -> Any:
-    """Convert ``value`` (possibly a string from a command line) to the field's type."""
-    typ = _base_type(_type_hints()[name])
+    """``value`` (maybe a command-line string) as field ``name``'s type; :class:`ConfigError` if it is not one."""
+    hint = _hints()[name]
+    typ = _base_type(hint)
     if isinstance(value, str) and typ is not str:
+        text = value.strip().lower()
         try:
-            return _parse_bool(value) if typ is bool else typ(value)
-        except ValueError as exc:
-            raise ConfigError(f"{name}: cannot parse {value!r} as {typ.__name__}") from exc
+            if typ is bool:
+                _require(text in ("1", "true", "yes", "on", "0", "false", "no", "off"), f"cannot parse {value!r}")
+                value = text in ("1", "true", "yes", "on")
+            else:
+                value = typ(value)
+        except (ValueError, ConfigError) as error:
+            raise ConfigError(f"{name}: cannot parse {value!r} as {typ.__name__}") from error
     if typ is float and isinstance(value, int) and not isinstance(value, bool):
-        return float(value)
-    if typ is bool and not isinstance(value, bool):
-        raise ConfigError(f"{name} expects a bool, got {value!r}")
-    if typ is int and (isinstance(value, bool) or not isinstance(value, int)):
-        raise ConfigError(f"{name} expects an int, got {value!r}")
-    if typ is float and not isinstance(value, float):
-        raise ConfigError(f"{name} expects a float, got {value!r}")
-    if typ is str and not isinstance(value, str):
-        raise ConfigError(f"{name} expects a str, got {value!r}")
+        value = float(value)
+    _require(
+        isinstance(value, typ) and not (typ is int and isinstance(value, bool)),
+        f"{name} expects {typ.__name__}, got {value!r}",
+    )
+    choices = _choices(hint)
+    _require(choices is None or value in choices, f"{name}={value!r} is not one of {list(choices or ())}")
     return value
 
 
-def _flag(name: str, prefix: str) -> str:
-    return "--" + prefix + name.replace("_", "-")
-
-
+# ---------------------------------------------------------------------- flags
 def add_config_arguments(
-    parser: argparse.ArgumentParser,
-    defaults: PPOConfig | None = None,
-    prefix: str = "",
+    parser: argparse.ArgumentParser, defaults: TrainConfig | None = None, prefix: str = ""
 ) -> argparse.ArgumentParser:
-    """Add one flag per :class:`PPOConfig` field to ``parser``.
-
-    ``--horizon 32``, ``--lr 5e-4``, bools as ``--clip-value/--no-clip-value``, ``Literal``
-    fields with ``choices``. Defaults come from ``defaults`` (or ``PPOConfig()``), help from
-    the field docstrings. The argparse ``dest`` is ``prefix + field`` with '-' -> '_'."""
-    defaults = defaults if defaults is not None else PPOConfig()
-    helps = field_help()
-    hints = _type_hints()
-    group = parser.add_argument_group("PPO")
-    for f in dataclasses.fields(PPOConfig):
-        hint = hints[f.name]
-        typ = _base_type(hint)
-        default = getattr(defaults, f.name)
-        dest = (prefix + f.name).replace("-", "_")
-        text = f"{helps[f.name]} (default: {default!r})"
+    """Add a ``--<prefix><field>`` flag per field (``-`` for ``_``; dest ``<prefix><field>`` with ``_``), defaults
+    from ``defaults`` (or ``TrainConfig()``), help from the field docstrings."""
+    flat = (defaults or TrainConfig()).to_flat()
+    helps, hints = field_help(), _hints()
+    group = parser.add_argument_group("learner (PPO / DAgger)")
+    for name in _FIELDS:
+        typ, default = _base_type(hints[name]), flat[name]
+        flag, dest = "--" + (prefix + name).replace("_", "-"), (prefix + name).replace("-", "_")
+        text = f"{helps[name]} (default: {default!r})"
         if typ is bool:
-            group.add_argument(
-                _flag(f.name, prefix),
-                dest=dest,
-                action=argparse.BooleanOptionalAction,
-                default=default,
-                help=text,
-            )
+            group.add_argument(flag, dest=dest, action=argparse.BooleanOptionalAction, default=default, help=text)
         else:
-            group.add_argument(
-                _flag(f.name, prefix),
-                dest=dest,
-                type=typ,
-                default=default,
-                choices=_literal_choices(hint),
-                help=text,
-                metavar=typ.__name__.upper(),
-            )
+            choices, metavar = _choices(hints[name]), typ.__name__.upper()
+            group.add_argument(flag, dest=dest, type=typ, default=default, choices=choices, help=text, metavar=metavar)
     return parser
 
 
-def config_from_args(args: argparse.Namespace, prefix: str = "") -> PPOConfig:
-    """Build a :class:`PPOConfig` from a namespace produced by :func:`add_config_arguments`."""
-    values = {f.name: getattr(args, (prefix + f.name).replace("-", "_")) for f in dataclasses.fields(PPOConfig)}
-    return PPOConfig(**values)
-
-
-def config_to_argv(cfg: PPOConfig, prefix: str = "") -> list[str]:
-    """The command line that :func:`add_config_arguments` parses back into ``cfg``."""
-    argv: list[str] = []
-    for f in dataclasses.fields(PPOConfig):
-        value = getattr(cfg, f.name)
-        flag = _flag(f.name, prefix)
-        if isinstance(value, bool):
-            argv.append(flag if value else "--no-" + prefix + f.name.replace("_", "-"))
-        else:
-            argv += [flag, repr(value) if isinstance(value, float) else str(value)]
-    return argv
-
-
-def apply_overrides(cfg: PPOConfig, overrides: Mapping[str, Any] | Sequence[str]) -> PPOConfig:
-    """Return a copy of ``cfg`` with fields replaced.
-
-    ``overrides`` is a mapping ``{field: value}`` or a list of ``"field=value"`` strings.
-    String values are parsed with the field's type (``"1e-3"``, ``"false"``). An unknown
-    field raises :class:`ConfigError` naming it and the valid fields; the result is
-    validated like any new config."""
-    if not isinstance(overrides, Mapping):
-        pairs: dict[str, Any] = {}
-        for item in overrides:
-            if "=" not in item:
-                raise ConfigError(f"override {item!r} is not of the form field=value")
-            key, value = item.split("=", 1)
-            pairs[key.strip().replace("-", "_")] = value
-        overrides = pairs
-    names = {f.name for f in dataclasses.fields(PPOConfig)}
-    unknown = sorted(set(overrides) - names)
-    if unknown:
-        raise ConfigError(f"unknown PPOConfig field(s) {unknown}; valid fields: {sorted(names)}")
-    values = {k: _coerce(k, v) for k, v in overrides.items()}
-    return dataclasses.replace(cfg, **values)
+def config_from_args(args: argparse.Namespace, prefix: str = "") -> TrainConfig:
+    """The :class:`TrainConfig` of a namespace parsed with :func:`add_config_arguments`."""
+    return TrainConfig.from_flat({name: getattr(args, (prefix + name).replace("-", "_")) for name in _FIELDS})

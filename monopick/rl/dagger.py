@@ -18,7 +18,7 @@ what the paper allows (RGB + CPE; the teacher is not deployed, like an asymmetri
 
 The last ``teacher_holdout`` share of the envs is a validation set: driven like the other student envs, never
 stored. The actor meets the same scenes again and again in its dataset, and on them it grasps far more often than
-on fresh ones (measured: 0.3 in training against 0.14 in evaluation, without a holdout), so only held-out envs
+on fresh ones (measured without a holdout: ``benchmarks/RESULTS.md``), so only held-out envs
 give honest success rates and loss during training.
 
 Buffer shapes (C = ``teacher_buffer``): one tensor (C, *shape) per obs entry the actor reads (rgb uint8
@@ -29,34 +29,35 @@ sync is the metrics read-back at the end of an iteration.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from typing import Any
 
 import torch
 from torch import nn
 
 from . import distributed
+from .augment import random_shift
 from .config import ConfigError
-from .ppo import PPO, random_shift
+from .learner import Learner
 from .runner import EpisodeStats
+from .starts import Teacher
 
 Obs = Mapping[str, torch.Tensor]
-Teacher = Callable[[dict[str, torch.Tensor]], torch.Tensor]
 
 
 class DaggerRunner:
-    """env + teacher + the PPO learner's actor, trained by DAgger; the same interface as :class:`Runner`.
+    """env + teacher + a :class:`Learner` whose actor is trained by DAgger; the same interface as :class:`Runner`.
 
     Args:
         env: follows the env contract (``num_envs``, ``device``, ``reset()``, ``step(actions)``).
-        ppo: the learner whose ``model`` (actor part), ``optimizer`` and generators are used; its config gives the
-            DAgger settings (``teacher_*``, ``horizon``, ``mini_epochs``, ``num_minibatches``, ``lr``).
+        learner: its actor is trained (the critic is left alone); ``learner.cfg.dagger`` and ``learner.cfg.update``
+            give the settings.
         teacher: ``actions = teacher(obs)`` float32 (N, A) in [-1, 1], called once per env step.
     """
 
-    def __init__(self, env: Any, ppo: PPO, teacher: Teacher) -> None:
-        cfg = ppo.cfg
-        self.env, self.ppo, self.teacher = env, ppo, teacher
+    def __init__(self, env: Any, learner: Learner, teacher: Teacher) -> None:
+        cfg = learner.cfg.dagger
+        self.env, self.learner, self.teacher = env, learner, teacher
         n = env.num_envs
         self.kept = round(cfg.teacher_floor * n)  # envs 0 .. kept-1 stay with the teacher
         self.held = round(cfg.teacher_holdout * n)  # envs n-held .. n-1 never enter the dataset
@@ -66,40 +67,40 @@ class DaggerRunner:
                 f"{n} envs to train the actor on its own states"
             )
         self.trained = n - self.held  # envs 0 .. trained-1 feed the dataset
-        self.batch_size = cfg.horizon * self.trained  # pairs stored per iteration
+        self.batch_size = learner.cfg.update.horizon * self.trained  # pairs stored per iteration
         if cfg.teacher_buffer < self.batch_size:
             raise ConfigError(
                 f"teacher_buffer={cfg.teacher_buffer} must hold at least one iteration's "
                 f"horizon * stored envs = {self.batch_size} pairs"
             )
-        spec = {k: v for k, v in ppo.obs_spec().items() if k in ppo.model.actor_keys}
-        capacity, device = cfg.teacher_buffer, ppo.device
+        spec = {k: v for k, v in learner.obs_spec().items() if k in learner.model.actor_keys}
+        capacity, device = cfg.teacher_buffer, learner.device
         self.buffer = {k: torch.zeros((capacity, *s), dtype=dtype, device=device) for k, (s, dtype) in spec.items()}
-        self.labels = torch.zeros(capacity, ppo.action_dim, device=device)
+        self.labels = torch.zeros(capacity, learner.action_dim, device=device)
         self.stored = 0  # pairs written so far; slot of pair i is i % capacity
-        self.control_generator = torch.Generator(device=device).manual_seed(cfg.seed * 2 + 3)
+        self.control_generator = torch.Generator(device=device).manual_seed(learner.cfg.seed * 2 + 3)
         self.always_teacher = (torch.arange(n, device=device) < self.kept).unsqueeze(1)  # (N, 1) bool
         # Success rates count the student's episodes only; with a holdout, only those on never-trained scenes.
         self.counted = slice(self.trained, n) if self.held else slice(self.kept, n)
         self.stats = EpisodeStats(n - self.counted.start, device)
-        self.holdout_square_error = torch.zeros(ppo.action_dim, device=device)  # summed over this iteration
+        self.holdout_square_error = torch.zeros(learner.action_dim, device=device)  # summed over this iteration
         self.obs: Obs | None = None
         self.env_steps = 0
-        self._params = list(ppo.model.actor_parameters())
+        self._params = list(learner.model.actor_parameters())
 
     @property
     def teacher_share(self) -> float:
         """Probability that the teacher drives a step in the next iteration (``beta``)."""
-        return max(0.0, 1.0 - self.ppo.iteration / self.ppo.cfg.teacher_iterations)
+        return max(0.0, 1.0 - self.learner.updates / self.learner.cfg.dagger.teacher_iterations)
 
     @property
     def lr(self) -> float:
         """Learning rate of the next regression: ``lr``, decayed linearly over ``teacher_lr_decay`` iterations."""
-        cfg = self.ppo.cfg
+        cfg, lr = self.learner.cfg.dagger, self.learner.cfg.update.lr
         if cfg.teacher_lr_decay == 0:
-            return cfg.lr
-        progress = min(self.ppo.iteration / cfg.teacher_lr_decay, 1.0)
-        return cfg.lr * (1.0 - (1.0 - cfg.teacher_lr_final) * progress)
+            return lr
+        progress = min(self.learner.updates / cfg.teacher_lr_decay, 1.0)
+        return lr * (1.0 - (1.0 - cfg.teacher_lr_final) * progress)
 
     def reset(self) -> None:
         self.obs = self.env.reset()
@@ -113,12 +114,12 @@ class DaggerRunner:
         self.stored += n
 
     def _collect(self) -> None:
-        ppo, beta = self.ppo, self.teacher_share
+        learner, beta = self.learner, self.teacher_share
         obs = self.obs
         assert obs is not None
-        for _ in range(ppo.cfg.horizon):
+        for _ in range(learner.cfg.update.horizon):
             target = self.teacher(dict(obs)).clamp(-1.0, 1.0)
-            own = ppo.act_deterministic(obs)
+            own = learner.act_deterministic(obs)
             by_teacher = torch.rand(target.shape[0], 1, generator=self.control_generator, device=target.device) < beta
             by_teacher |= self.always_teacher
             # Store before the step: a GPU env overwrites its observation buffers in place.
@@ -133,29 +134,30 @@ class DaggerRunner:
 
     def _update(self, lr: float) -> tuple[torch.Tensor, torch.Tensor]:
         """The regression at ``lr``; returns its mean loss and the per-action weights (A,) it divided the errors by."""
-        ppo, cfg, model = self.ppo, self.ppo.cfg, self.ppo.model
+        learner, cfg, model = self.learner, self.learner.cfg.update, self.learner.model
         filled = min(self.stored, self.labels.shape[0])
-        newest = torch.arange(self.stored - self.batch_size, self.stored, device=ppo.device) % self.labels.shape[0]
+        newest = torch.arange(self.stored - self.batch_size, self.stored, device=learner.device) % self.labels.shape[0]
         model.update_normalizers({k: buf[newest] for k, buf in self.buffer.items() if k != "rgb"})
         minibatch = self.batch_size // cfg.num_minibatches
-        ppo.set_lr(lr)
+        learner.set_lr(lr)
         weights = 1.0 / (self.labels[:filled].var(0) + 1e-4)
         losses = []
+        generator = learner.minibatch_generator
         for _ in range(cfg.mini_epochs * cfg.num_minibatches):
-            index = torch.randint(filled, (minibatch,), generator=ppo.minibatch_generator, device=ppo.device)
+            index = torch.randint(filled, (minibatch,), generator=generator, device=learner.device)
             obs = {k: buf[index] for k, buf in self.buffer.items()}
             if cfg.augment_shift > 0 and "rgb" in obs:
-                obs["rgb"] = random_shift(obs["rgb"], cfg.augment_shift, ppo.minibatch_generator)
+                obs["rgb"] = random_shift(obs["rgb"], cfg.augment_shift, generator)
             error = model.actor_mean(model.normalize_obs(obs)) - self.labels[index]
             loss = (error.square() * weights).mean()
-            ppo.optimizer.zero_grad(set_to_none=True)
+            learner.optimizer.zero_grad(set_to_none=True)
             loss.backward()
             distributed.average_gradients(self._params)
             if cfg.max_grad_norm > 0:
                 nn.utils.clip_grad_norm_(self._params, cfg.max_grad_norm)
-            ppo.optimizer.step()
+            learner.optimizer.step()
             losses.append(loss.detach())
-        ppo.iteration += 1
+        learner.updates += 1
         return torch.stack(losses).mean(), weights
 
     def train_iteration(self) -> dict[str, float]:
@@ -167,16 +169,16 @@ class DaggerRunner:
         share, lr = self.teacher_share, self.lr
         t0 = time.perf_counter()
         self._collect()
-        if self.ppo.device.type == "cuda":
-            torch.cuda.synchronize(self.ppo.device)
+        if self.learner.device.type == "cuda":
+            torch.cuda.synchronize(self.learner.device)
         t1 = time.perf_counter()
         loss, weights = self._update(lr)
-        holdout_steps = self.ppo.cfg.horizon * self.held
-        val_loss = (self.holdout_square_error * weights).sum() / max(holdout_steps * self.ppo.action_dim, 1)
+        horizon = self.learner.cfg.update.horizon
+        val_loss = (self.holdout_square_error * weights).sum() / max(horizon * self.held * self.learner.action_dim, 1)
         self.holdout_square_error.zero_()
         loss, val_loss = torch.stack([loss, val_loss]).tolist()  # the host sync
         t2 = time.perf_counter()
-        steps = self.ppo.cfg.horizon * self.env.num_envs
+        steps = horizon * self.env.num_envs
         self.env_steps += steps
         out = {"actor_loss": loss, "lr": lr, "teacher_share": share, "env_steps": float(self.env_steps)}
         out["val_loss"] = val_loss if self.held else float("nan")

@@ -25,34 +25,27 @@ Architectures (``PPOConfig.obs_mode`` / ``PPOConfig.network``):
 
 The flatten size of the CNN is found by a dummy forward at construction, so any image
 size >= 32 works. Weights get orthogonal init (gain sqrt 2; mean head 0.01; value head
-1) from a generator seeded with ``cfg.seed``, built on the CPU and then moved, so the
+1) from a generator seeded with ``seed``, built on the CPU and then moved, so the
 initial parameters are the same on every device.
 
-``python -m monopick.rl.networks`` times forward+backward samples/s of the presets.
-Measured on the 2-core dev CPU, 64x64, batch 256, actor+critic forward+backward:
-paper 772 samples/s (1162 channels_last), fast 4190 (3554 channels_last) -- fast is
-about 4-5x cheaper (0.60 M vs 3.02 M parameters). Capacity proxy (regress the centre and
-size of a target square next to a distractor square on a noisy 64x64 image, same
-steps/lr): xy MSE 2.2e-4 (paper) vs 3.2e-4 (fast) after 800 x 64 samples, both
-sub-pixel. The default stays ``paper`` (the paper's architecture); ``fast`` is the
-cheap option when the CNN, not the simulator, is the bottleneck.
+``fast`` is the cheap option when the CNN, not the simulator, is the bottleneck (``python -m benchmarks.networks``
+times the presets; ``benchmarks/RESULTS.md`` keeps the figures). The default stays ``paper``, the paper's
+architecture.
 """
 
 from __future__ import annotations
 
-import argparse
 import math
-import time
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 
 import torch
 from torch import nn
 
-from .config import PPOConfig
+from .config import ModelConfig
 from .normalize import RunningMeanStd
 
-__all__ = ["CnnPreset", "PRESETS", "STATE_HIDDEN", "ConvEncoder", "ActorCritic", "benchmark"]
+__all__ = ["CnnPreset", "PRESETS", "STATE_HIDDEN", "ConvEncoder", "ActorCritic"]
 
 Obs = Mapping[str, torch.Tensor]
 
@@ -177,12 +170,12 @@ class ActorCritic(nn.Module):
     """Gaussian actor and value critic with their input normalisers.
 
     Args:
-        cfg: uses ``obs_mode``, ``network``, ``asymmetric_critic``, ``channels_last``,
-            ``init_log_std``, ``normalize_input``, ``seed``.
+        cfg: the networks' inputs and shape.
         action_dim: A.
         image_size: H (== W) of obs["rgb"]; needed in pixels mode.
         state_dim: K of obs["state"]; needed in state mode / with an asymmetric critic.
         cpe_dim: width of obs["cpe"] (3).
+        seed: seeds the initial weights.
 
     Attributes:
         actor_keys / critic_keys / obs_keys: obs entries each part reads.
@@ -193,20 +186,21 @@ class ActorCritic(nn.Module):
 
     def __init__(
         self,
-        cfg: PPOConfig,
+        cfg: ModelConfig,
         action_dim: int,
         image_size: int | None = None,
         state_dim: int | None = None,
         cpe_dim: int = 3,
+        seed: int = 0,
     ) -> None:
         super().__init__()
         # layer constructors draw default inits from the global RNG: keep it untouched
-        # (the real init below uses a generator seeded with cfg.seed)
+        # (the real init below uses a generator seeded with ``seed``)
         with torch.random.fork_rng(devices=[]):
-            self._build(cfg, action_dim, image_size, state_dim, cpe_dim)
+            self._build(cfg, action_dim, image_size, state_dim, cpe_dim, seed)
 
     def _build(
-        self, cfg: PPOConfig, action_dim: int, image_size: int | None, state_dim: int | None, cpe_dim: int
+        self, cfg: ModelConfig, action_dim: int, image_size: int | None, state_dim: int | None, cpe_dim: int, seed: int
     ) -> None:
         self.cfg = cfg
         self.action_dim = int(action_dim)
@@ -257,7 +251,7 @@ class ActorCritic(nn.Module):
         self.normalizers = nn.ModuleDict(
             {k: RunningMeanStd((int(lowdim[k]),)) for k in self.obs_keys if k != "rgb"} if cfg.normalize_input else {}
         )
-        self._init_weights(cfg.seed)
+        self._init_weights(seed)
         if cfg.channels_last:
             self.to(memory_format=torch.channels_last)
 
@@ -354,81 +348,3 @@ class ActorCritic(nn.Module):
         mu = self.mu(self._actor_features(obs, shared))
         value = self.value(self._critic_features(obs, shared)).squeeze(-1)
         return mu, value
-
-
-# ------------------------------------------------------------------ benchmark
-def benchmark(
-    cfg: PPOConfig,
-    image_size: int = 64,
-    batch_size: int = 256,
-    steps: int = 10,
-    warmup: int = 2,
-    device: str | torch.device = "cpu",
-    state_dim: int = 32,
-    action_dim: int = 7,
-) -> dict[str, float]:
-    """Forward+backward throughput of :class:`ActorCritic` (actor and critic together).
-
-    Returns ``{"samples_per_s", "ms_per_batch", "params"}``; the inputs are random uint8
-    images and random low-dim vectors of batch ``batch_size``."""
-    device = torch.device(device)
-    model = ActorCritic(cfg, action_dim, image_size=image_size, state_dim=state_dim).to(device)
-    gen = torch.Generator(device="cpu").manual_seed(0)
-    obs = {
-        "rgb": torch.randint(0, 256, (batch_size, 3, image_size, image_size), generator=gen, dtype=torch.uint8),
-        "cpe": torch.randn(batch_size, 3, generator=gen),
-        "state": torch.randn(batch_size, state_dim, generator=gen),
-    }
-    obs = {k: v.to(device) for k, v in obs.items()}
-
-    def step() -> None:
-        mu, value = model(model.normalize_obs(obs))
-        loss = mu.square().mean() + value.square().mean()
-        model.zero_grad(set_to_none=True)
-        loss.backward()
-
-    def sync() -> None:
-        if device.type == "cuda":
-            torch.cuda.synchronize(device)
-
-    for _ in range(warmup):
-        step()
-    sync()
-    times = []
-    for _ in range(steps):
-        t0 = time.perf_counter()
-        step()
-        sync()
-        times.append(time.perf_counter() - t0)
-    times.sort()
-    med = times[len(times) // 2]
-    return {
-        "samples_per_s": batch_size / med,
-        "ms_per_batch": med * 1e3,
-        "params": float(sum(p.numel() for p in model.parameters())),
-    }
-
-
-def _main() -> None:
-    parser = argparse.ArgumentParser(description="time forward+backward of the actor-critic presets")
-    parser.add_argument("--device", default="cpu")
-    parser.add_argument("--image-size", type=int, default=64)
-    parser.add_argument("--batch-size", type=int, default=256)
-    parser.add_argument("--steps", type=int, default=10)
-    parser.add_argument("--channels-last", action="store_true", help="also time channels_last")
-    args = parser.parse_args()
-    rows = [("paper", False), ("fast", False), ("keypoints", False)]
-    if args.channels_last:
-        rows += [("paper", True), ("fast", True)]
-    print(f"device={args.device} image={args.image_size} batch={args.batch_size} threads={torch.get_num_threads()}")
-    print(f"{'preset':8s} {'ch_last':7s} {'params':>10s} {'ms/batch':>10s} {'samples/s':>11s}")
-    for network, cl in rows:
-        cfg = PPOConfig(network=network, channels_last=cl)  # type: ignore[arg-type]
-        r = benchmark(cfg, args.image_size, args.batch_size, args.steps, device=args.device)
-        print(f"{network:8s} {cl!s:7s} {int(r['params']):10d} {r['ms_per_batch']:10.2f} {r['samples_per_s']:11.0f}")
-    r = benchmark(PPOConfig(obs_mode="state"), args.image_size, args.batch_size, args.steps, device=args.device)
-    print(f"{'state':8s} {'-':7s} {int(r['params']):10d} {r['ms_per_batch']:10.2f} {r['samples_per_s']:11.0f}")
-
-
-if __name__ == "__main__":
-    _main()

@@ -3,17 +3,17 @@
 :func:`collect_rollout` fills a :class:`RolloutStorage` with ``horizon`` steps of all N
 envs and computes GAE; per step::
 
-    out = ppo.act(obs)                                   # raw actions, log-prob, V(o_t), mu, sigma
+    out = learner.act(obs)                               # raw actions, log-prob, V(o_t), mu, sigma
     a, w = out.actions.clamp(-1, 1), 1                   # with expert starts: the expert's action, w = 0
     storage.add(obs, ..., w)                             # before step: env buffers may be reused
     obs, r, term, trunc, info = env.step(a)
     r = r + gamma * V(o_t) * (trunc & ~term)             # time-out bootstrap (cfg.value_bootstrap)
     storage.add_outcome(r, term | trunc)
 
-then ``storage.compute_returns(ppo.value(obs), gamma, lambda)``.
+then ``storage.compute_returns(learner.value(obs), gamma, lambda)``.
 :class:`EpisodeStats` keeps episode returns, lengths and success (= terminated) counts on
 the device and reads them back once per :meth:`EpisodeStats.pop`. :class:`Runner` ties
-env, learner, storage and statistics into ``train_iteration()``.
+env, learner, PPO update, storage and statistics into ``train_iteration()``.
 """
 
 from __future__ import annotations
@@ -25,6 +25,7 @@ from typing import Any
 import torch
 
 from .config import ConfigError
+from .learner import Learner
 from .ppo import PPO
 from .starts import ExpertStarts, Teacher
 from .storage import RolloutStorage, bootstrap_timeouts
@@ -129,7 +130,7 @@ class EpisodeStats:
 
 def collect_rollout(
     env: Any,
-    ppo: PPO,
+    learner: Learner,
     storage: RolloutStorage,
     obs: Obs,
     stats: EpisodeStats | None = None,
@@ -139,10 +140,10 @@ def collect_rollout(
     and compute advantages/returns. Returns the observation after the last step (feed it
     to the next call). With ``starts``, the expert drives the envs it says (weight 0) and
     ``stats`` counts only the episodes it did not start. No host sync happens here."""
-    cfg = ppo.cfg
+    cfg = learner.cfg.ppo
     storage.clear()
     for _ in range(storage.num_steps):
-        out = ppo.act(obs)
+        out = learner.act(obs)
         actions, weights = out.actions.clamp(-1.0, 1.0), None
         if starts is not None:
             actions, weights = starts.choose(obs, actions)
@@ -157,38 +158,39 @@ def collect_rollout(
         if cfg.value_bootstrap:
             reward = bootstrap_timeouts(reward, out.value, terminated, truncated, cfg.gamma)
         storage.add_outcome(reward, terminated | truncated)
-    storage.compute_returns(ppo.value(obs), cfg.gamma, cfg.gae_lambda)
+    storage.compute_returns(learner.value(obs), cfg.gamma, cfg.gae_lambda)
     return obs
 
 
 class Runner:
-    """env + :class:`PPO` + storage + episode statistics.
+    """env + :class:`Learner` trained by :class:`PPO` + storage + episode statistics.
 
     ``runner.train_iteration()`` collects one rollout, runs one update and returns the
     learner metrics merged with ``episode/*`` statistics and ``time/*`` throughput.
-    ``expert``: the teacher of ``cfg.expert_starts`` (:mod:`.starts`), required when that is > 0."""
+    ``expert``: the teacher of ``cfg.starts.expert_starts`` (:mod:`.starts`), required when that is > 0."""
 
-    def __init__(self, env: Any, ppo: PPO, expert: Teacher | None = None) -> None:
+    def __init__(self, env: Any, learner: Learner, expert: Teacher | None = None) -> None:
         self.env = env
-        self.ppo = ppo
-        self.storage = ppo.make_storage()
-        self.stats = EpisodeStats(env.num_envs, ppo.device)
+        self.learner = learner
+        self.ppo = PPO(learner, env.num_envs)
+        self.storage = self.ppo.make_storage()
+        self.stats = EpisodeStats(env.num_envs, learner.device)
         self.obs: Obs | None = None
         self.env_steps = 0
-        cfg = ppo.cfg
+        cfg = learner.cfg
         self.starts: ExpertStarts | None = None
-        if cfg.expert_starts > 0:
+        if cfg.starts.expert_starts > 0:
             if expert is None:
-                raise ConfigError(f"expert_starts={cfg.expert_starts} needs an expert to drive the starts")
+                raise ConfigError(f"expert_starts={cfg.starts.expert_starts} needs an expert to drive the starts")
             self.starts = ExpertStarts(
-                expert, env.num_envs, cfg.expert_starts, cfg.expert_start_steps, cfg.seed, ppo.device
+                expert, env.num_envs, cfg.starts.expert_starts, cfg.starts.expert_start_steps, cfg.seed, learner.device
             )
 
     def reset(self) -> None:
         """``env.reset()`` and keep the observation; every env starts an episode."""
         self.obs = self.env.reset()
         if self.starts is not None:
-            self.starts.begin(torch.ones(self.env.num_envs, dtype=torch.bool, device=self.ppo.device))
+            self.starts.begin(torch.ones(self.env.num_envs, dtype=torch.bool, device=self.learner.device))
 
     def state_dict(self) -> dict[str, Any]:
         """The expert starts' state and the running episodes' statistics (the learner and the env checkpoint
@@ -212,9 +214,9 @@ class Runner:
             self.reset()
         assert self.obs is not None
         t0 = time.perf_counter()
-        self.obs = collect_rollout(self.env, self.ppo, self.storage, self.obs, self.stats, self.starts)
-        if self.ppo.device.type == "cuda":
-            torch.cuda.synchronize(self.ppo.device)
+        self.obs = collect_rollout(self.env, self.learner, self.storage, self.obs, self.stats, self.starts)
+        if self.learner.device.type == "cuda":
+            torch.cuda.synchronize(self.learner.device)
         t1 = time.perf_counter()
         metrics = self.ppo.update(self.storage)  # ends with a host sync
         t2 = time.perf_counter()

@@ -1,0 +1,47 @@
+"""The constant structs the step kernels read, filled from an :class:`EnvConfig` (lengths in m, angles in rad)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from .config import EnvConfig
+from .kernels.control import ControlParams, vec6
+from .kernels.episode import EpisodeParams
+from .kernels.reset import ResetParams
+from .kernels.reward import RewardParams
+
+
+def control_params(cfg: EnvConfig, arm_step_limit: Sequence[float]) -> ControlParams:
+    """The control kernel's scaling and limits; ``arm_step_limit`` is each arm joint's largest step [rad]."""
+    p = ControlParams()
+    p.action_scale, p.step_limit = vec6(*cfg.action_scale), vec6(*arm_step_limit)
+    p.damping, p.policy_dt, p.finger_open = cfg.ik_damping, cfg.policy_dt, cfg.scene.finger_open
+    return p
+
+
+def reward_params(cfg: EnvConfig) -> RewardParams:
+    """The reward kernel's constants."""
+    spec, p = cfg.scene, RewardParams()
+    p.white_size, p.purple_size, p.table_z = spec.white_size, spec.purple_size, spec.table_center[2]
+    p.alpha, p.gamma, p.lift_clip = cfg.reward_alpha, cfg.reward_gamma, cfg.lift_clip
+    p.stack_xy_tol, p.stack_z_tol = cfg.stack_xy_tol, cfg.stack_z_tol
+    p.w_dis, p.w_lif, p.w_ali, p.w_sta = cfg.reward_weights
+    return p
+
+
+def episode_params(cfg: EnvConfig) -> EpisodeParams:
+    """The episode kernel's thresholds."""
+    p = EpisodeParams()
+    p.hold_distance, p.lift_min, p.align_z_band = cfg.hold_distance, cfg.lift_min, cfg.align_z_band
+    p.release_distance, p.max_body_speed, p.max_steps = cfg.release_distance, cfg.max_body_speed, cfg.episode_length
+    return p
+
+
+def reset_params(cfg: EnvConfig) -> ResetParams:
+    """The reset kernel's distribution."""
+    spec, p = cfg.scene, ResetParams()
+    p.table_x, p.table_y, p.table_z = spec.table_center
+    p.xy_range, p.yaw_range, p.min_separation = cfg.cube_xy_range, cfg.cube_yaw_range, cfg.min_cube_separation
+    p.white_size, p.purple_size, p.joint_noise = spec.white_size, spec.purple_size, cfg.joint_noise
+    p.seed = cfg.seed
+    return p

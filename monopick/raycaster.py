@@ -1,0 +1,402 @@
+"""Batched ray-cast RGB camera: one pinhole view per world, all views in one render launch."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import newton
+import numpy as np
+import warp as wp
+
+from monopick.kernels import raycast
+
+_RENDERED_TYPES = (
+    newton.GeoType.PLANE,
+    newton.GeoType.SPHERE,
+    newton.GeoType.CAPSULE,
+    newton.GeoType.ELLIPSOID,
+    newton.GeoType.CYLINDER,
+    newton.GeoType.BOX,
+    newton.GeoType.CONE,
+)
+_MAX_IMAGE_SIDE = 4096
+_DEFAULT_BACKGROUND = (0.62, 0.75, 0.88)
+_DEFAULT_BLOCK_DIM = 128
+_DEFAULT_PIXEL_TILE = (4, 8)
+"""One GPU warp's 32 pixels as 4 wide x 8 high, in blocks of 128 threads: neighbouring rays meet the same shapes
+(the H100 timing against rows is in ``benchmarks/RESULTS.md``)."""
+
+# What SensorCamera renders with create_default_light() and its default ambient light and clear colour.
+_SENSOR_AMBIENT_SKY = (0.2, 0.2, 0.225)
+_SENSOR_AMBIENT_GROUND = (0.05, 0.05, 0.06)
+_SENSOR_SHADOW_LIGHT_FRACTION = 0.3
+
+
+def _rgb(value: float | Sequence[float], name: str) -> wp.vec3:
+    """A non-negative RGB triple from a scalar (grey) or a 3-sequence."""
+    rgb = np.broadcast_to(np.asarray(value, dtype=np.float64), (3,)) if np.ndim(value) == 0 else np.asarray(value)
+    if rgb.shape != (3,) or not np.all(np.isfinite(rgb)) or np.any(rgb < 0.0):
+        raise ValueError(f"{name} must be a non-negative finite scalar or RGB triple, got {value!r}")
+    return wp.vec3(*(float(c) for c in rgb))
+
+
+def _check_array(name: str, array: object, dtype: type, shape: tuple[int, ...], device: wp.context.Device) -> None:
+    if not isinstance(array, wp.array):
+        raise TypeError(f"{name} must be a warp array, got {type(array).__name__}")
+    if array.dtype != dtype:
+        raise TypeError(f"{name} must have dtype {wp.types.type_repr(dtype)}, got {wp.types.type_repr(array.dtype)}")
+    if tuple(array.shape) != shape:
+        raise ValueError(f"{name} must have shape {shape}, got {tuple(array.shape)}")
+    if array.device != device:
+        raise ValueError(f"{name} is on {array.device}, the model is on {device}")
+
+
+def tile_divides(tile: tuple[int, int], width: int, height: int) -> bool:
+    """Whether a ``(tile_width, tile_height)`` pixel tile [px] can walk a ``width x height`` image: both sides
+    positive and dividing the image's."""
+    tile_width, tile_height = tile
+    return tile_width >= 1 and tile_height >= 1 and width % tile_width == 0 and height % tile_height == 0
+
+
+def _check_pixel_tile(tile: tuple[int, int], width: int, height: int) -> None:
+    if not tile_divides(tile, width, height):
+        raise ValueError(f"pixel_tile {tile} must divide the {width}x{height} image (width, height)")
+
+
+def _default_pixel_tile(width: int, height: int) -> tuple[int, int]:
+    """:data:`_DEFAULT_PIXEL_TILE` if it divides the image, else rows."""
+    return _DEFAULT_PIXEL_TILE if tile_divides(_DEFAULT_PIXEL_TILE, width, height) else (width, 1)
+
+
+class RayCastCamera:
+    """Pinhole RGB(-D) camera for every world of a finalized Newton model, ray cast in Warp.
+
+    View ``i`` renders world ``i``: the visible shapes with ``Model.shape_world == i`` plus the global ones
+    (``shape_world == -1``, e.g. a ground plane). Rendered primitives: plane (one-sided, seen from its +Z
+    side; ``shape_scale`` = full width and length, 0 = unbounded), sphere, box, capsule, straight cylinder,
+    cone and ellipsoid. Shapes without ``newton.ShapeFlags.VISIBLE`` or with zero opacity are skipped. The set
+    of shapes is fixed at construction; their poses come from ``body_q`` and their colours and sizes are read
+    from the model at every :meth:`render`, so randomising ``Model.shape_color`` takes effect immediately.
+
+    Camera frame: the camera looks along its local ``-Z`` axis, ``+Y`` up and ``+X`` right (USD/OpenGL, the
+    same as ``newton.sensors.SensorCamera``); image row 0 is the top. Square pixels, ray through each pixel
+    centre, horizontal field of view ``fov_deg``.
+
+    Shading, in linear RGB: ``albedo * (ambient(n) + light_color * max(0, n . l) * visibility)`` with
+    ``albedo`` the sRGB ``Model.shape_color`` linearised (Newton's convention), ``ambient(n)`` blending
+    ``ambient_ground`` (surface facing down) to ``ambient`` (facing the model's up axis), ``l`` towards the
+    light and ``visibility`` 1, or ``shadow_light_fraction`` where a shadow ray hits a shape of the same world.
+    The result is encoded to sRGB bytes (rounded, clamped). With the defaults this is
+    ``albedo * (ambient + (1 - ambient) * max(0, n . l))``. :meth:`like_sensor_camera` reproduces the look of
+    ``SensorCamera`` with ``create_default_light()``.
+    """
+
+    def __init__(
+        self,
+        model: newton.Model,
+        width: int = 64,
+        height: int = 64,
+        fov_deg: float = 75.0,
+        shadows: bool = False,
+        depth: bool = False,
+        light_dir: Sequence[float] | None = None,
+        ambient: float | Sequence[float] = 0.35,
+        *,
+        ambient_ground: float | Sequence[float] | None = None,
+        light_color: float | Sequence[float] | None = None,
+        shadow_light_fraction: float = 0.0,
+        background: Sequence[float] = _DEFAULT_BACKGROUND,
+    ) -> None:
+        """Precompute each world's list of visible shapes on the model's device.
+
+        Args:
+            model: Finalized model; ``model.world_count`` views are rendered.
+            width: Image width [px], 1 .. 4096.
+            height: Image height [px], 1 .. 4096.
+            fov_deg: Horizontal field of view [deg], in (0, 180).
+            shadows: Cast a shadow ray towards the light from every lit pixel.
+            depth: Produce depth: :meth:`render` then requires ``depth_out`` (and rejects it otherwise).
+            light_dir: Direction the directional light travels (world frame, any length). ``None``: Newton's
+                default, ``normalize(-1, 1, -1)`` for a Z-up model, rotated for other up axes.
+            ambient: Linear ambient radiance reaching surfaces that face up (scalar grey or RGB), non-negative;
+                at most 1 unless ``light_color`` is given.
+            ambient_ground: Linear ambient radiance reaching surfaces that face down; ``None``: ``ambient``.
+            light_color: Linear radiance of the light (scalar grey or RGB); ``None``: ``1 - ambient``.
+            shadow_light_fraction: Fraction of direct light kept in shadow, in [0, 1].
+            background: sRGB colour in [0, 1] of pixels that hit nothing.
+
+        Raises:
+            TypeError: If ``model`` is not a finalized ``newton.Model``.
+            ValueError: On an out-of-range setting, a visible shape type this camera does not render (mesh,
+                convex hull, heightfield, Gaussian, barrel cylinder), or a shape of an unknown world.
+        """
+        if not isinstance(model, newton.Model):
+            raise TypeError(f"model must be a finalized newton.Model, got {type(model).__name__}")
+        for name, side in (("width", width), ("height", height)):
+            if isinstance(side, bool) or not isinstance(side, (int, np.integer)):
+                raise TypeError(f"{name} must be an int, got {type(side).__name__}")
+            if not 1 <= side <= _MAX_IMAGE_SIDE:
+                raise ValueError(f"{name} must be in [1, {_MAX_IMAGE_SIDE}] px, got {side}")
+        if not isinstance(fov_deg, (int, float, np.floating)) or not 0.0 < float(fov_deg) < 180.0:
+            raise ValueError(f"fov_deg must be in (0, 180) degrees, got {fov_deg!r}")
+        if not 0.0 <= float(shadow_light_fraction) <= 1.0:
+            raise ValueError(f"shadow_light_fraction must be in [0, 1], got {shadow_light_fraction!r}")
+        world_count = int(model.world_count)
+        if world_count < 1:
+            raise ValueError("model has no worlds to render")
+
+        self.model = model
+        self.device = model.device
+        self.width = int(width)
+        self.height = int(height)
+        self.fov_deg = float(fov_deg)
+        self.shadows = bool(shadows)
+        self.depth = bool(depth)
+        self.world_count = world_count
+        self.focal_px = 0.5 * self.width / math.tan(math.radians(self.fov_deg) / 2.0)
+        """Focal length [px], the same horizontally and vertically."""
+        self.pixel_tile = _default_pixel_tile(self.width, self.height)
+        """``(width, height)`` [px] of the tile that consecutive GPU threads walk; both must divide the image's
+        sides. ``(4, 8)`` where it divides the image, else ``(width, 1)``, row by row. A tuning knob
+        (``benchmarks/render.py --tiles``)."""
+        self.block_dim = _DEFAULT_BLOCK_DIM
+        """Threads per GPU block of the per-pixel launch. A tuning knob (``benchmarks/render.py --block-dims``)."""
+
+        up = np.zeros(3)
+        up[int(model.up_axis)] = 1.0
+        self._up = wp.vec3(*up)
+        sky = _rgb(ambient, "ambient")
+        self._ambient_sky = sky
+        self._ambient_ground = sky if ambient_ground is None else _rgb(ambient_ground, "ambient_ground")
+        if light_color is None:
+            if max(sky) > 1.0:
+                raise ValueError(f"ambient must be in [0, 1] when light_color is derived from it, got {ambient!r}")
+            light_color = [1.0 - c for c in sky]
+        self._light_color = _rgb(light_color, "light_color")
+        self._to_light = wp.vec3(*self._light_travel(light_dir, int(model.up_axis)) * -1.0)
+        self._shadow_light_fraction = float(shadow_light_fraction)
+        bg = np.asarray(background, dtype=np.float64)
+        if bg.shape != (3,) or not np.all((bg >= 0.0) & (bg <= 1.0)):
+            raise ValueError(f"background must be an sRGB triple in [0, 1], got {background!r}")
+        self._background = wp.vec3i(*(int(round(c * 255.0)) for c in bg))
+
+        slot_shape, world_slot_start = self._world_slots(model)
+        self.slot_count = len(slot_shape)
+        max_slots = max(int(np.diff(world_slot_start).max()), 1)
+        self._slot_shape = wp.array(slot_shape, dtype=wp.int32, device=self.device)
+        self._world_slot_start = wp.array(world_slot_start, dtype=wp.int32, device=self.device)
+        n = max(self.slot_count, 1)
+        self._slot_sphere = wp.zeros(n, dtype=wp.vec4, device=self.device)
+        self._slot_rot = wp.zeros(n, dtype=wp.mat33, device=self.device)
+        self._slot_size = wp.zeros(n, dtype=wp.vec3, device=self.device)
+        self._slot_type = wp.zeros(n, dtype=wp.int32, device=self.device)
+        self._slot_color = wp.zeros(n, dtype=wp.vec3, device=self.device)
+        self._view_slot = wp.zeros((world_count, max_slots), dtype=wp.int32, device=self.device)
+        self._view_box = wp.zeros((world_count, max_slots), dtype=wp.vec4i, device=self.device)
+        self._view_near = wp.zeros((world_count, max_slots), dtype=wp.float32, device=self.device)
+        self._view_slot_count = wp.zeros(world_count, dtype=wp.int32, device=self.device)
+        self._srgb_table = wp.array(raycast.srgb_encode_table(), dtype=wp.vec2, device=self.device)
+        self._no_depth = wp.empty((0, 0, 0), dtype=wp.float32, device=self.device)
+        self._no_index = wp.empty((0, 0, 0), dtype=wp.int32, device=self.device)
+        self._no_bodies = wp.empty(0, dtype=wp.transform, device=self.device)
+
+    @classmethod
+    def like_sensor_camera(
+        cls,
+        model: newton.Model,
+        width: int = 64,
+        height: int = 64,
+        fov_deg: float = 75.0,
+        shadows: bool = False,
+        depth: bool = False,
+    ) -> RayCastCamera:
+        """A camera lit like ``SensorCamera`` after ``create_default_light()``.
+
+        That is its default hemispheric ambient light (sky ``(0.2, 0.2, 0.225)``, ground ``(0.05, 0.05,
+        0.06)``), a white directional light along Newton's default direction, 30 % of the direct light kept in
+        shadow (``RenderConfig.enable_shadows``) and a black background (``ClearData.clear_color = 0``).
+        Arguments as for the constructor.
+        """
+        return cls(
+            model,
+            width=width,
+            height=height,
+            fov_deg=fov_deg,
+            shadows=shadows,
+            depth=depth,
+            light_dir=None,
+            ambient=_SENSOR_AMBIENT_SKY,
+            ambient_ground=_SENSOR_AMBIENT_GROUND,
+            light_color=1.0,
+            shadow_light_fraction=_SENSOR_SHADOW_LIGHT_FRACTION,
+            background=(0.0, 0.0, 0.0),
+        )
+
+    @staticmethod
+    def _light_travel(light_dir: Sequence[float] | None, up_axis: int) -> np.ndarray:
+        """Unit direction the light travels, world frame."""
+        if light_dir is None:
+            travel = wp.vec3(-1.0, 1.0, -1.0) / math.sqrt(3.0)
+            if up_axis != int(newton.Axis.Z):
+                travel = wp.quat_rotate(newton.Axis.Z.quat_between_axes(newton.Axis(up_axis)), travel)
+            return np.array(travel, dtype=np.float64)
+        d = np.asarray(light_dir, dtype=np.float64)
+        norm = float(np.linalg.norm(d)) if d.shape == (3,) else 0.0
+        if not np.isfinite(norm) or norm < 1.0e-9:
+            raise ValueError(f"light_dir must be a finite non-zero 3-vector, got {light_dir!r}")
+        return d / norm
+
+    def _world_slots(self, model: newton.Model) -> tuple[np.ndarray, np.ndarray]:
+        """Per-world shape lists: slot -> model shape, and the CSR offsets of each world's slots."""
+        world_count = self.world_count
+        if getattr(model, "_has_variant_rows", False):
+            # Body variants swap shapes at run time; the slot lists are fixed at construction.
+            raise ValueError("models with body variants (ModelBuilder.add_body_variants) are not supported")
+        if model.shape_count == 0:
+            return np.zeros(0, dtype=np.int32), np.zeros(world_count + 1, dtype=np.int32)
+        shape_type = model.shape_type.numpy()
+        shape_world = model.shape_world.numpy()
+        visible = (model.shape_flags.numpy() & int(newton.ShapeFlags.VISIBLE)) != 0
+        if model.shape_opacity is not None:
+            visible &= model.shape_opacity.numpy() > 0.0
+
+        unsupported = visible & ~np.isin(shape_type, [int(t) for t in _RENDERED_TYPES])
+        if np.any(unsupported):
+            shapes = np.flatnonzero(unsupported)
+            names = sorted({newton.GeoType(int(t)).name for t in shape_type[shapes]})
+            raise ValueError(
+                f"RayCastCamera renders only {', '.join(t.name for t in _RENDERED_TYPES)}; visible shapes "
+                f"{shapes[:10].tolist()}{'...' if len(shapes) > 10 else ''} are {', '.join(names)} "
+                "(hide them with ShapeConfig.is_visible=False)"
+            )
+        barrel = visible & (shape_type == int(newton.GeoType.CYLINDER)) & (model.shape_scale.numpy()[:, 2] != 0.0)
+        if np.any(barrel):
+            raise ValueError(f"barrel cylinders are not supported (shapes {np.flatnonzero(barrel)[:10].tolist()})")
+        bad_world = visible & ((shape_world < -1) | (shape_world >= world_count))
+        if np.any(bad_world):
+            shapes = np.flatnonzero(bad_world)[:10].tolist()
+            raise ValueError(f"shapes {shapes} belong to no world in [-1, {world_count})")
+
+        global_shapes = np.flatnonzero(visible & (shape_world == -1))
+        local = np.flatnonzero(visible & (shape_world >= 0))
+        local = local[np.argsort(shape_world[local], kind="stable")]
+        local_world = shape_world[local]
+        local_count = np.bincount(local_world, minlength=world_count)
+        world_slot_start = np.zeros(world_count + 1, dtype=np.int64)
+        np.cumsum(local_count + len(global_shapes), out=world_slot_start[1:])
+
+        slot_shape = np.empty(world_slot_start[-1], dtype=np.int32)
+        local_start = np.concatenate(([0], np.cumsum(local_count)[:-1]))
+        rank_in_world = np.arange(len(local)) - local_start[local_world]
+        slot_shape[world_slot_start[local_world] + rank_in_world] = local
+        first_global = world_slot_start[:-1] + local_count
+        slot_shape[(first_global[:, None] + np.arange(len(global_shapes))).ravel()] = np.tile(
+            global_shapes, world_count
+        )
+        return slot_shape, world_slot_start.astype(np.int32)
+
+    def render(
+        self,
+        body_q: wp.array | None,
+        camera_poses: wp.array,
+        rgb_out: wp.array,
+        depth_out: wp.array | None = None,
+        shape_index_out: wp.array | None = None,
+    ) -> None:
+        """Render every world's view into the caller's buffers (no allocation, no host synchronisation).
+
+        Args:
+            body_q: ``State.body_q``, world-frame body poses [m], ``wp.transform`` of shape
+                ``(model.body_count,)``; may be ``None`` for a model without bodies.
+            camera_poses: World-frame camera pose of each view [m], ``wp.transform`` of shape
+                ``(world_count,)``; view ``i`` renders world ``i``.
+            rgb_out: sRGB colour, ``uint8`` of shape ``(world_count, 3, height, width)`` (channel-first), written
+                in place, e.g. ``wp.from_torch`` of a torch ``uint8`` tensor.
+            depth_out: Distance along the camera's viewing axis (-Z) [m], ``float32`` of shape
+                ``(world_count, height, width)``; 0 where nothing is hit (within 1000 m). Required if and
+                only if the camera was built with ``depth=True``.
+            shape_index_out: Model shape index of the visible surface, ``int32`` of shape
+                ``(world_count, height, width)``, -1 where nothing is hit.
+
+        Raises:
+            TypeError: If an argument is not a warp array or has the wrong dtype.
+            ValueError: If an argument has the wrong shape or device, or ``depth_out`` does not match ``depth``.
+        """
+        n, h, w = self.world_count, self.height, self.width
+        if body_q is None and self.model.body_count == 0:
+            body_q = self._no_bodies
+        _check_array("body_q", body_q, wp.transform, (self.model.body_count,), self.device)
+        _check_array("camera_poses", camera_poses, wp.transform, (n,), self.device)
+        _check_array("rgb_out", rgb_out, wp.uint8, (n, 3, h, w), self.device)
+        if self.depth:
+            if depth_out is None:
+                raise ValueError("this camera was built with depth=True: render() needs depth_out")
+            _check_array("depth_out", depth_out, wp.float32, (n, h, w), self.device)
+        elif depth_out is not None:
+            raise ValueError("depth_out given but this camera was built with depth=False")
+        if shape_index_out is not None:
+            _check_array("shape_index_out", shape_index_out, wp.int32, (n, h, w), self.device)
+
+        if self.slot_count > 0:
+            wp.launch(
+                raycast.prepare_slots,
+                dim=self.slot_count,
+                inputs=[
+                    self._slot_shape,
+                    self.model.shape_type,
+                    self.model.shape_body,
+                    self.model.shape_transform,
+                    self.model.shape_scale,
+                    self.model.shape_color,
+                    body_q,
+                ],
+                outputs=[self._slot_sphere, self._slot_rot, self._slot_size, self._slot_type, self._slot_color],
+                device=self.device,
+            )
+        wp.launch(
+            raycast.cull_views,
+            dim=n,
+            inputs=[w, h, self.focal_px, camera_poses, self._world_slot_start, self._slot_sphere],
+            outputs=[self._view_slot, self._view_box, self._view_near, self._view_slot_count],
+            device=self.device,
+        )
+        _check_pixel_tile(self.pixel_tile, w, h)
+        tile_width, tile_height = self.pixel_tile
+        wp.launch(
+            raycast.render_views,
+            dim=(n, h * w),
+            inputs=[
+                tile_width,
+                tile_height,
+                1.0 / self.focal_px,
+                camera_poses,
+                self._world_slot_start,
+                self._view_slot,
+                self._view_box,
+                self._view_near,
+                self._view_slot_count,
+                self._slot_sphere,
+                self._slot_rot,
+                self._slot_size,
+                self._slot_type,
+                self._slot_color,
+                self._slot_shape,
+                self._up,
+                self._ambient_sky,
+                self._ambient_ground,
+                self._to_light,
+                self._light_color,
+                int(self.shadows),
+                self._shadow_light_fraction,
+                self._background,
+                self._srgb_table,
+            ],
+            outputs=[
+                rgb_out,
+                depth_out if depth_out is not None else self._no_depth,
+                shape_index_out if shape_index_out is not None else self._no_index,
+            ],
+            device=self.device,
+            block_dim=self.block_dim,
+        )

@@ -1,0 +1,115 @@
+"""Checkpoint and policy files: what they hold, how they are written, and how they are read without running code.
+
+A run folder holds two kinds of file, both ``torch.save`` dicts of tensors and plain values only (str, int, float,
+bool, None, lists, tuples, dicts):
+
+- ``checkpoint.pt`` (:data:`CHECKPOINT_FORMAT`): everything an exact resume needs: the learner (networks,
+  optimiser, normalisers, RNG states), the env's device arrays, the runner's state, the configs as plain dicts;
+- ``policy.pt`` (:data:`POLICY_FORMAT`): the networks' weights on the CPU and the configs, for ``monopick eval``,
+  ``export-onnx``, ``export-usd`` and ``--init-policy``.
+
+Every file is read with ``torch.load(weights_only=True)``: a pickle that asks for any other Python object (which
+is how a crafted file runs code while it is read) is refused before anything in it is built. Files are written
+atomically (a temporary file, then a rename), so an interrupted write leaves the previous file whole.
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import re
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from ..config import EnvConfig
+from ..rl.config import TrainConfig
+from ..rl.learner import Learner
+
+CHECKPOINT_FORMAT = "monopick-checkpoint-2"
+POLICY_FORMAT = "monopick-policy-1"
+
+
+def atomic_save(obj: dict[str, Any], path: Path) -> None:
+    """``torch.save`` to a temporary file beside ``path``, then rename it over ``path``."""
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(obj, tmp)
+    os.replace(tmp, path)
+
+
+def env_config_dict(cfg: EnvConfig) -> dict[str, Any]:
+    """The plain fields of an env config (the scene spec is the default one in every run)."""
+    return {name: value for name, value in vars(cfg).items() if name != "scene"}
+
+
+def load_checkpoint(path: str | Path, kind: str = CHECKPOINT_FORMAT) -> dict[str, Any]:
+    """Read a checkpoint (``kind=CHECKPOINT_FORMAT``) or a policy file (``kind=POLICY_FORMAT``: either kind of
+    file serves, a checkpoint holds the networks too). Errors say what is wrong with the file."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no checkpoint at {path}")
+    try:
+        data = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as error:
+        wanted = re.search(r"GLOBAL (\S+)", str(error))
+        if wanted is None:
+            raise ValueError(f"{path} is not a readable checkpoint (a damaged or foreign file)") from error
+        raise ValueError(
+            f"{path} was refused: it asks to build the Python object {wanted.group(1)}, and unpickling objects "
+            "other than tensors and plain values can run code; monopick files hold none"
+        ) from error
+    except Exception as error:  # torch raises many types for a damaged file
+        raise ValueError(f"{path} is not a readable checkpoint ({type(error).__name__}: {error})") from error
+    formats = (CHECKPOINT_FORMAT, POLICY_FORMAT) if kind == POLICY_FORMAT else (CHECKPOINT_FORMAT,)
+    if not isinstance(data, dict) or data.get("format") not in formats:
+        found = data.get("format") if isinstance(data, dict) else type(data).__name__
+        raise ValueError(f"{path} is not a monopick {kind} file (found {found!r})")
+    return data
+
+
+def network_weights(data: dict[str, Any]) -> dict[str, torch.Tensor]:
+    """The networks' ``state_dict`` in a loaded policy file (``model``) or checkpoint (``learner.model``)."""
+    return data["model"] if "model" in data else data["learner"]["model"]
+
+
+def learner_config(data: dict[str, Any]) -> TrainConfig:
+    """The learner settings a loaded file was trained with."""
+    return TrainConfig.from_flat(data["ppo_config"])
+
+
+def write_policy(
+    path: Path, learner: Learner, env_cfg: EnvConfig, env_steps: int, init_policy: dict[str, Any] | None
+) -> None:
+    """Write ``policy.pt``: the learner's networks on the CPU (it loads anywhere) and the configs."""
+    atomic_save(
+        {
+            "format": POLICY_FORMAT,
+            "env_config": env_config_dict(env_cfg),
+            "ppo_config": learner.cfg.to_flat(),
+            "model": {k: v.cpu() for k, v in learner.model.state_dict().items()},
+            "iteration": learner.updates,
+            "env_steps": env_steps,
+            "init_policy": init_policy,
+        },
+        path,
+    )
+
+
+def init_from_policy(path: str | Path, learner: Learner, env_cfg: EnvConfig) -> dict[str, Any]:
+    """Load the network weights of a policy file or checkpoint into ``learner.model``; returns where they came
+    from (``{"path", "env_steps"}``). ``ValueError`` naming both sides when the file's networks do not fit."""
+    data = load_checkpoint(path, kind=POLICY_FORMAT)
+    trained, ours = learner_config(data).model, learner.cfg.model
+    fields = ["obs_mode", "network", "frame_stack", "asymmetric_critic"]
+    if ours.frame_stack > 1:  # the same weights would see frames spaced differently
+        fields.append("frame_stride")
+    mismatched = [f"{f}={getattr(trained, f)!r} (this run: {getattr(ours, f)!r})" for f in fields
+                  if getattr(trained, f) != getattr(ours, f)]  # fmt: skip
+    size = data["env_config"]["image_size"]
+    if ours.obs_mode == "pixels" and size != env_cfg.image_size:
+        mismatched.append(f"image_size={size} (this run: {env_cfg.image_size})")
+    if mismatched:
+        raise ValueError(f"--init-policy {path} was trained with {', '.join(mismatched)}")
+    learner.model.load_state_dict(network_weights(data))
+    return {"path": str(path), "env_steps": int(data.get("env_steps", 0))}

@@ -1,0 +1,83 @@
+"""Named starting points for ``monopick train --preset NAME``: env settings, learner settings and an iteration
+budget. Every learner setting is named by its flat :class:`monopick.rl.config.TrainConfig` field (the ``--ppo-*``
+flag without its prefix); command-line flags override a preset's values."""
+
+from __future__ import annotations
+
+from typing import Any
+
+PRESETS: dict[str, dict[str, Any]] = {
+    "cpu-smoke": {
+        "doc": "a few iterations of the pixel policy on 4 CPU envs: checks the whole pipeline in about a minute",
+        "env": {"num_envs": 4, "image_size": 32, "episode_length": 64, "device": "cpu"},
+        "ppo": {"horizon": 8, "num_minibatches": 2, "mini_epochs": 2},
+        "iterations": 3,
+    },
+    "cpu-state": {
+        "doc": "the privileged MLP baseline on 8 CPU envs",
+        "env": {"num_envs": 8, "image_size": 8, "device": "cpu"},
+        "ppo": {"obs_mode": "state", "horizon": 16, "num_minibatches": 2},
+        "iterations": 50,
+    },
+    "gpu": {
+        "doc": "the pixel policy (paper's network) on 4096 GPU envs, 64x64",
+        "env": {"num_envs": 4096, "image_size": 64, "validate_actions": False},
+        "ppo": {"obs_mode": "pixels", "network": "paper"},
+        "iterations": 2000,
+    },
+    "gpu-fast": {
+        "doc": "the pixel policy on 4096 GPU envs, 64x64, made cheap to update: fast network (strided convs, shared "
+        "encoder), 2 mini-epochs (about 7x the training throughput of gpu: benchmarks/RESULTS.md)",
+        "env": {"num_envs": 4096, "image_size": 64, "validate_actions": False},
+        "ppo": {"obs_mode": "pixels", "network": "fast", "horizon": 32, "mini_epochs": 2},
+        "iterations": 2000,
+    },
+    "gpu-state": {
+        "doc": "PPO on the privileged state (cube centres) on 4096 GPU envs, with the settings that made PPO grasp "
+        "on 128 and 512 CPU envs: r_dis gain alpha 2, initial log-std -1, fixed lr 3e-4",
+        "env": {"num_envs": 4096, "image_size": 8, "validate_actions": False, "reward_alpha": 2.0},
+        "ppo": {"obs_mode": "state", "init_log_std": -1.0, "lr_schedule": "fixed", "lr": 3e-4},
+        "iterations": 1000,
+    },
+    "paper-pixels": {
+        "doc": "the paper's eye-in-hand policy (RGB + CPE), distilled from the scripted expert by DAgger on 2048 GPU "
+        "envs, 64x64, 2 stacked frames, fast network; a quarter of the envs stays with the expert, an eighth is held "
+        "out",
+        "env": {"num_envs": 2048, "image_size": 64, "validate_actions": False},
+        "ppo": {
+            "obs_mode": "pixels",
+            "network": "fast",
+            "frame_stack": 2,
+            "asymmetric_critic": True,
+            "teacher": "expert",
+            "teacher_iterations": 10,
+            "teacher_buffer": 131072,
+            "teacher_floor": 0.25,
+            "teacher_holdout": 0.125,
+            "horizon": 16,
+            "num_minibatches": 8,
+            "mini_epochs": 2,
+            "lr": 5e-4,
+            "lr_schedule": "fixed",
+        },
+        "iterations": 2000,
+    },
+    "paper-state": {
+        "doc": "the privileged MLP baseline (cube centres), distilled from the scripted expert by DAgger on 1024 "
+        "envs; a quarter of them stays with the expert",
+        "env": {"num_envs": 1024, "image_size": 8, "validate_actions": False},
+        "ppo": {
+            "obs_mode": "state",
+            "teacher": "expert",
+            "teacher_iterations": 10,
+            "teacher_buffer": 131072,
+            "teacher_floor": 0.25,
+            "horizon": 16,
+            "num_minibatches": 4,
+            "mini_epochs": 4,
+            "lr": 1e-3,
+            "lr_schedule": "fixed",
+        },
+        "iterations": 2000,
+    },
+}
