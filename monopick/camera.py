@@ -18,6 +18,7 @@ import warp as wp
 from newton.sensors import SensorCamera
 
 from .raycaster import RayCastCamera
+from .scene import SceneSpec
 
 RENDERERS = ("warp", "newton")
 
@@ -40,6 +41,12 @@ def unpack_rgba(packed_in: wp.array3d(dtype=wp.uint32), rgb_out: wp.array4d(dtyp
     rgb_out[view, 0, row, col] = wp.uint8(p & wp.uint32(0xFF))
     rgb_out[view, 1, row, col] = wp.uint8((p >> wp.uint32(8)) & wp.uint32(0xFF))
     rgb_out[view, 2, row, col] = wp.uint8((p >> wp.uint32(16)) & wp.uint32(0xFF))
+
+
+def third_person_pose(spec: SceneSpec) -> wp.transform:
+    """A fixed camera beside the table that sees the arm, the table top and both cubes (the paper's Figures 1, 4)."""
+    tx, ty, _ = spec.table_center
+    return look_at((tx + 1.0, ty - 0.2, 0.75), (tx - 0.05, ty - 0.3, 0.2))
 
 
 class NewtonCamera:

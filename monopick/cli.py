@@ -17,6 +17,7 @@ from .config import EnvConfig
 from .env import PickPlaceEnv
 from .evaluate import PAPER_ROWS, FailureRecorder, markdown_table, run_episodes
 from .policy import BUILT_IN, PRETRAINED_DIR, make_policy, pretrained_paths, trained_image_size
+from .video import EpisodeVideo
 from .viz import mosaic, save_png
 
 DEFAULT_IMAGE_SIZE = 64
@@ -28,7 +29,7 @@ def run_demo(args: argparse.Namespace) -> dict:
         num_envs=args.num_envs,
         device=args.device,
         seed=args.seed,
-        image_size=args.image_size or DEFAULT_IMAGE_SIZE,
+        image_size=args.image_size or trained_image_size(args.policy) or DEFAULT_IMAGE_SIZE,
         renderer=args.renderer,
         episode_length=args.episode_length,
     )
@@ -36,6 +37,9 @@ def run_demo(args: argparse.Namespace) -> dict:
     start = time.perf_counter()
     env = PickPlaceEnv(cfg)
     policy = make_policy(args.policy, env, args.seed)
+    video = EpisodeVideo(env, args.video, worlds=args.video_worlds) if args.video else None
+    if video is not None:
+        policy = video.wrap(policy)
     obs = env.reset()
     n = env.num_envs
     finished = torch.zeros(n, dtype=torch.bool, device=env.device)
@@ -62,6 +66,8 @@ def run_demo(args: argparse.Namespace) -> dict:
             break
     progress.close()
     save_png(mosaic(obs["rgb"]), out / "mosaic.png", scale=args.png_scale)
+    if video is not None:
+        video.add(obs)
     stacked = counts["stacked"]
     summary = {
         "policy": args.policy,
@@ -75,6 +81,7 @@ def run_demo(args: argparse.Namespace) -> dict:
         "physics_resets": int(info["physics_resets"].sum()),
         "wall_s": round(time.perf_counter() - start, 2),
         "mosaic": str(out / "mosaic.png"),
+        "video": str(video.close()) if video is not None else None,
     }
     return summary
 
@@ -87,7 +94,7 @@ def run_eval(args: argparse.Namespace) -> list[dict]:
         names = ["expert", *map(str, pretrained_paths()), *names]
     if not names:
         raise ValueError("name at least one --policy, or pass --pretrained")
-    for name in names:
+    for index, name in enumerate(names):
         cfg = EnvConfig(
             num_envs=args.num_envs or min(args.episodes, 256),
             device=args.device,
@@ -102,7 +109,15 @@ def run_eval(args: argparse.Namespace) -> list[dict]:
             label = Path(name).stem if Path(name).suffix else name
             recorder = FailureRecorder(env, Path(args.out) / "failures" / label, per_cause=args.record_failures)
             policy, on_step = recorder.wrap(policy), recorder.on_step
+        video = None
+        if args.video:
+            path = Path(args.video)
+            path = path if len(names) == 1 else path.with_name(f"{path.stem}_{index}_{Path(name).stem}{path.suffix}")
+            video = EpisodeVideo(env, path, worlds=args.video_worlds, steps=args.video_steps)
+            policy = video.wrap(policy)
         records = run_episodes(env, policy, args.episodes, on_step=on_step, progress=not args.quiet)
+        if video is not None:
+            print(f"video: {video.close()}")
         shipped = Path(name).parent == PRETRAINED_DIR
         rows.append(records.row(f"pretrained/{Path(name).name}" if shipped else name))
     out = Path(args.out)
@@ -162,12 +177,23 @@ def _add_env_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--verbose", action="store_true", help="also print Warp's kernel-module load messages")
 
 
+def _add_video_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--video",
+        default=None,
+        metavar="FILE",
+        help="write a video (.mp4, or .gif) of every env's camera beside a third-person view of the first worlds; "
+        "with several policies, one file each (FILE's name + its index and policy)",
+    )
+    parser.add_argument("--video-worlds", type=positive_int, default=16, help="worlds in the video's third-person grid")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="monopick", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     sub.add_parser("train", help="PPO training (see monopick train --help)", add_help=False)
     demo = sub.add_parser("demo", help="run one episode per env with a built-in policy, count successes, save mosaics")
-    demo.add_argument("--policy", choices=BUILT_IN, default="expert")
+    demo.add_argument("--policy", default="expert", help=f"one of {BUILT_IN}, or a policy file of monopick train")
     demo.add_argument("--num-envs", type=positive_int, default=16, help="parallel envs, one episode each")
     _add_env_arguments(demo)
     demo.add_argument("--episode-length", type=positive_int, default=300, help="time limit [policy steps]")
@@ -177,6 +203,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--out", default="runs/demo", help="folder for the PNG mosaics")
     demo.add_argument("--png-scale", type=positive_int, default=2, help="upscale factor of the written mosaics")
     demo.add_argument("--json", action="store_true", help="print the summary as one JSON line")
+    _add_video_arguments(demo)
     evaluate = sub.add_parser("eval", help="the paper's Table 1: grasp / lift & align / stack over N fresh episodes")
     evaluate.add_argument("--policy", action="append", help=f"one of {BUILT_IN} or a checkpoint path; repeatable")
     evaluate.add_argument(
@@ -193,6 +220,10 @@ def build_parser() -> argparse.ArgumentParser:
         default=3,
         metavar="K",
         help="save the first K failures of each cause as GIFs under OUT/failures (0: none)",
+    )
+    _add_video_arguments(evaluate)
+    evaluate.add_argument(
+        "--video-steps", type=positive_int, default=300, help="with --video: the first this many env steps"
     )
     _add_env_arguments(evaluate)
     usd = sub.add_parser("export-usd", help="write the scene (and a recorded rollout) as USD with physics schemas")

@@ -39,6 +39,9 @@ class EnvConfig:
     counted in ``info["nonfinite_actions"]``."""
     episode_length: int = 300
     """Time limit in policy steps."""
+    autoreset: bool = True
+    """Reset a world inside ``step`` when its episode ends (the returned observation is then the next episode's
+    first); with False the caller resets finished worlds with ``reset(mask=...)``."""
     policy_dt: float = 1.0 / 60.0
     """Duration of one policy step."""
     physics_substeps: int = 2

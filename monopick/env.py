@@ -17,11 +17,13 @@ Jacobians (:mod:`monopick.kernels.control`) turns the pose change into arm joint
 (each joint's step capped by its velocity limit), which MuJoCo-Warp's drives follow for ``physics_substeps`` steps.
 NaN / inf actions raise (:mod:`monopick.action_check`: at once on the CPU, a few steps later on a GPU).
 
-Automatic resets: a world whose episode ends (``terminated``: stacked; ``truncated``: time limit or blown-up physics)
-is reset inside :meth:`PickPlaceEnv.step`. For such a world the returned ``obs`` is the first observation of its
-next episode (``obs["first"]`` is set), while ``reward``, ``terminated``, ``truncated`` and every ``info`` entry
-describe the step that ended the old one (``info["episode_steps"]``, ``info["episode_return"]``, the phase flags and
-``info["final_state"]`` are the finished episode's).
+Automatic resets (``EnvConfig.autoreset``, the default): a world whose episode ends (``terminated``: stacked;
+``truncated``: time limit or blown-up physics) is reset inside :meth:`PickPlaceEnv.step`. For such a world the
+returned ``obs`` is the first observation of its next episode (``obs["first"]`` is set), while ``reward``,
+``terminated``, ``truncated`` and every ``info`` entry describe the step that ended the old one
+(``info["episode_steps"]``, ``info["episode_return"]``, the phase flags and ``info["final_state"]`` are the finished
+episode's). With ``autoreset=False`` nothing is reset inside ``step``: the
+returned ``obs`` is the finished episode's last, and the caller resets those worlds with ``reset(mask=...)``.
 
 Two sources of the grip-site position, on purpose: ``obs["cpe"]`` is pytorch-kinematics FK of the arm's joint
 angles, what a real robot computes from its encoders (the paper's CPE, and the Jacobian the IK needs comes with it);
@@ -112,12 +114,29 @@ class PickPlaceEnv:
     # ----------------------------------------------------------------------------------------------------------
     # public API
 
-    def reset(self) -> dict[str, torch.Tensor]:
-        """Reset every world and return the first observations."""
+    def reset(self, seed: int | None = None, mask: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+        """Reset worlds and return the observation of all of them.
+
+        Args:
+            seed: draw the scenes from this seed from now on: a reset of every world with ``seed=s`` draws what a
+                new env built with ``EnvConfig(seed=s)`` draws (default: keep the current stream).
+            mask: bool (N,) on the env's device, the worlds to reset (default: all); the others keep their episode
+                (their observation is returned as it is, with ``obs["first"]`` unset).
+        """
+        b = self.buffers
+        if mask is not None and (mask.dtype != torch.bool or tuple(mask.shape) != (self.num_envs,)):
+            raise ValueError(
+                f"mask must be a bool tensor of shape ({self.num_envs},), got {mask.dtype} {tuple(mask.shape)}"
+            )
+        if self._needs_reset and mask is not None and not bool(mask.all()):
+            raise RuntimeError("the first reset() must reset every world (pass no mask)")
         with wp.ScopedDevice(self.wp_device):
-            self.buffers.done.fill_(True)
+            if seed is not None:
+                self.reset_params.seed = int(seed)
+                b.counters["episode_count"].zero_()
+            b.done.copy_(mask) if mask is not None else b.done.fill_(True)
             self._reset_done_worlds()
-            self.buffers.done.fill_(False)
+            b.done.fill_(False)
             self._observe()
         self._needs_reset = False
         return self.obs
@@ -135,7 +154,10 @@ class PickPlaceEnv:
             self.check_actions.after_step()
             self.physics.step()
             self._evaluate()
-            self._reset_done_worlds()
+            if self.cfg.autoreset:
+                self._reset_done_worlds()
+            else:
+                self.obs["first"].fill_(False)
             self._observe()
         return self.obs, b.reward, b.terminated, b.truncated, self.info
 

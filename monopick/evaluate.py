@@ -29,7 +29,7 @@ import warp as wp
 from PIL import Image
 from tqdm import tqdm
 
-from .camera import look_at, make_camera
+from .camera import make_camera, third_person_pose
 from .env import PickPlaceEnv
 from .kernels.observe import STATE_SLICES
 from .policy import Policy
@@ -172,9 +172,7 @@ class FailureRecorder:
         self.side = torch.zeros_like(self.eye)
         self.side_frame = torch.zeros(n, 3, s, s, dtype=torch.uint8, device=env.device)
         self.side_camera = make_camera(env.cfg.renderer, env.model, s, s, 60.0)
-        tx, ty, _ = env.cfg.scene.table_center
-        pose = look_at((tx + 1.5, ty - 0.3, 0.9), (tx, ty - 0.35, 0.1))  # the arm and the table from the side
-        self.side_poses = wp.array([pose] * n, dtype=wp.transform, device=env.wp_device)
+        self.side_poses = wp.array([third_person_pose(env.cfg.scene)] * n, dtype=wp.transform, device=env.wp_device)
         self.saved = {cause: 0 for cause in FAILURE_CAUSES}
         self.written: list[Path] = []
 

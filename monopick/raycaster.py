@@ -304,26 +304,29 @@ class RayCastCamera:
         depth_out: wp.array | None = None,
         shape_index_out: wp.array | None = None,
     ) -> None:
-        """Render every world's view into the caller's buffers (no allocation, no host synchronisation).
+        """Render the views of worlds 0 .. V-1 into the caller's buffers (no allocation, no host synchronisation);
+        V = ``len(camera_poses)``, every world (``world_count``) or fewer.
 
         Args:
             body_q: ``State.body_q``, world-frame body poses [m], ``wp.transform`` of shape
                 ``(model.body_count,)``; may be ``None`` for a model without bodies.
-            camera_poses: World-frame camera pose of each view [m], ``wp.transform`` of shape
-                ``(world_count,)``; view ``i`` renders world ``i``.
-            rgb_out: sRGB colour, ``uint8`` of shape ``(world_count, 3, height, width)`` (channel-first), written
-                in place, e.g. ``wp.from_torch`` of a torch ``uint8`` tensor.
-            depth_out: Distance along the camera's viewing axis (-Z) [m], ``float32`` of shape
-                ``(world_count, height, width)``; 0 where nothing is hit (within 1000 m). Required if and
-                only if the camera was built with ``depth=True``.
-            shape_index_out: Model shape index of the visible surface, ``int32`` of shape
-                ``(world_count, height, width)``, -1 where nothing is hit.
+            camera_poses: World-frame camera pose of each view [m], ``wp.transform`` of shape ``(V,)``; view ``i``
+                renders world ``i``.
+            rgb_out: sRGB colour, ``uint8`` of shape ``(V, 3, height, width)`` (channel-first), written in place,
+                e.g. ``wp.from_torch`` of a torch ``uint8`` tensor.
+            depth_out: Distance along the camera's viewing axis (-Z) [m], ``float32`` of shape ``(V, height,
+                width)``; 0 where nothing is hit (within 1000 m). Required if and only if the camera was built
+                with ``depth=True``.
+            shape_index_out: Model shape index of the visible surface, ``int32`` of shape ``(V, height, width)``,
+                -1 where nothing is hit.
 
         Raises:
             TypeError: If an argument is not a warp array or has the wrong dtype.
             ValueError: If an argument has the wrong shape or device, or ``depth_out`` does not match ``depth``.
         """
-        n, h, w = self.world_count, self.height, self.width
+        n, h, w = getattr(camera_poses, "shape", (0,))[0], self.height, self.width
+        if not 1 <= n <= self.world_count:
+            raise ValueError(f"camera_poses must hold 1 to {self.world_count} views (one per world), got {n}")
         if body_q is None and self.model.body_count == 0:
             body_q = self._no_bodies
         _check_array("body_q", body_q, wp.transform, (self.model.body_count,), self.device)

@@ -91,7 +91,13 @@ def build_parser(learner_defaults: TrainConfig | None = None) -> argparse.Argume
         type=non_negative_int,
         default=0,
         metavar="EVERY",
-        help="write the mosaic of every env's camera every EVERY steps",
+        help="write the mosaic of every env's camera every EVERY steps (under OUT/watch)",
+    )
+    parser.add_argument(
+        "--watch-video",
+        action="store_true",
+        help="with --watch: write a 2-second MP4 from each watch point on (every env's camera beside a third-person "
+        "view of the first worlds) instead of a PNG",
     )
     add_config_arguments(parser, defaults=learner_defaults, prefix="ppo-")
     return parser
@@ -207,6 +213,7 @@ def train(argv: list[str] | None = None) -> Path:
         checkpoint_every=args.checkpoint_every,
         max_minutes=args.max_minutes,
         watch=args.watch,
+        watch_video=args.watch_video,
         quiet=args.quiet,
         init_policy=args.init_policy,
     )

@@ -535,7 +535,8 @@ def test_rejects_bad_render_arguments():
         ((state.body_q, poses, wp.empty((2, 6, 8, 3), dtype=wp.uint8, device=DEVICE)), ValueError, "rgb_out.*shape"),
         ((state.body_q, poses, wp.empty((2, 3, 6, 8), dtype=wp.float32, device=DEVICE)), TypeError, "rgb_out.*dtype"),
         ((state.body_q, poses, np.zeros((2, 3, 6, 8), np.uint8)), TypeError, "rgb_out.*warp array"),
-        ((state.body_q, poses[:1], rgb), ValueError, "camera_poses.*shape"),
+        ((state.body_q, poses[:1], rgb), ValueError, "rgb_out.*shape"),  # one view: rgb_out must hold one
+        ((state.body_q, wp.zeros(3, dtype=wp.transform, device=DEVICE), rgb), ValueError, "1 to 2 views"),
         ((state.body_q, wp.zeros(2, dtype=wp.vec3, device=DEVICE), rgb), TypeError, "camera_poses.*dtype"),
         ((state.body_q[:1], poses, rgb), ValueError, "body_q.*shape"),
         ((state.body_q, poses, rgb, wp.empty((2, 6, 8), dtype=wp.float32, device=DEVICE)), ValueError, "depth=False"),
@@ -550,6 +551,19 @@ def test_rejects_bad_render_arguments():
         depth_camera.render(state.body_q, poses, rgb)
     with pytest.raises(TypeError, match="depth_out.*dtype"):
         depth_camera.render(state.body_q, poses, rgb, wp.empty((2, 6, 8), dtype=wp.float64, device=DEVICE))
+
+
+def test_the_first_views_alone_render_as_in_the_full_render(rng):
+    """Rendering views 0 .. V-1 of a model of more worlds gives those views of the full render, bit for bit."""
+    model, state = _random_scene(rng, world_count=5, objects=4)
+    camera = RayCastCamera(model, 16, 12, shadows=True)
+    poses = _random_poses(rng, 5)
+    full = wp.empty((5, 3, 12, 16), dtype=wp.uint8, device=DEVICE)
+    camera.render(state.body_q, poses, full)
+    part = wp.full((2, 3, 12, 16), 7, dtype=wp.uint8, device=DEVICE)  # poison
+    camera.render(state.body_q, poses[:2], part)
+    np.testing.assert_array_equal(part.numpy(), full.numpy()[:2])
+    assert len(np.unique(full.numpy()[:2])) > 3  # the views show something
 
 
 def test_rejects_visible_unsupported_shapes():

@@ -36,6 +36,7 @@ from ..rl.config import TrainConfig
 from ..rl.dagger import DaggerRunner
 from ..rl.learner import Learner
 from ..rl.runner import Runner
+from ..video import WatchClips
 from ..viz import mosaic, save_png
 from .checkpoints import CHECKPOINT_FORMAT, atomic_save, env_config_dict, init_from_policy, write_policy
 from .runlog import MetricLog, row_from_metrics
@@ -59,6 +60,8 @@ class RunSpec:
     plots written as at the end)."""
     watch: int = 0
     """Write the mosaic of every env's camera every this many env steps (0: never)."""
+    watch_video: bool = False
+    """With ``watch``: write a 2-second video (eye-in-hand mosaic beside a third-person grid) instead of a PNG."""
     quiet: bool = False
     """No progress bar."""
     init_policy: str | None = None
@@ -85,6 +88,8 @@ def train_run(spec: RunSpec, resumed: dict[str, Any] | None = None) -> Path:
     env = PickPlaceEnv(env_cfg)
     if cfg.model.frame_stack > 1:
         env = FrameStack(env, cfg.model.frame_stack, cfg.model.frame_stride)
+    if spec.watch and spec.watch_video and leader:
+        env = WatchClips(env, spec.watch, spec.out / "watch")
     learner = Learner.from_env(cfg, env)
     learner.sample_generator.manual_seed(cfg.seed * 2 + 1 + 7919 * rank)  # each rank explores differently
     dagger = cfg.dagger.teacher == "expert"
@@ -148,7 +153,9 @@ def train_run(spec: RunSpec, resumed: dict[str, Any] | None = None) -> Path:
                 sps=f"{row['steps_per_s']:.0f}", reward=f"{row['episode_reward']:.1f}", stack=f"{row['stack_rate']:.2f}"
             )
             steps_done = runner.env_steps // env.num_envs
-            if spec.watch and steps_done // spec.watch > (steps_done - cfg.update.horizon) // spec.watch:
+            every = spec.watch
+            watched = bool(every) and steps_done // every > (steps_done - cfg.update.horizon) // every
+            if watched and not spec.watch_video:
                 save_png(
                     mosaic(runner.obs["rgb"][:, -3:]), spec.out / "watch" / f"mosaic_{steps_done:07d}.png", scale=2
                 )

@@ -1,0 +1,165 @@
+"""skrl 2.x on :class:`monopick.PickPlaceEnv`: its torch ``Wrapper`` contract, models, and a command.
+
+    python -m monopick.integrations.skrl_wrapper --num-envs 64 --timesteps 3200 --device cpu --out runs/skrl
+
+:class:`SkrlWrapper` gives skrl flat observations (N, 23), the privileged state, and the same state as the critic's
+``state()``; rewards and flags as (N, 1). One copy per step: skrl records ``observations`` and
+``next_observations`` of a step together, and the env rewrites its buffers in place, so the wrapper hands out a
+copy of the state (rewards and flags are views of the env's tensors). Actions come as float32 tensors on the env's
+device (skrl's unclipped Gaussian samples: the env clips them). Finished worlds reset inside the step, so with
+``time_limit_bootstrap`` skrl bootstraps a time-out from the next episode's first observation (as for Isaac Lab).
+
+:func:`paper_agent` builds skrl's PPO with the paper's settings where skrl has them: MLP 256-128-64 ELU for policy
+and value, state-independent log-std initialised at 0, horizon 32, 5 epochs in 4 minibatches, gamma 0.99, lambda
+0.95, lr 5e-4 with skrl's KL-adaptive scheduler (0.008), clip 0.2 (ratio and value), entropy 0, value loss scale 2
+(rl_games' 4 times its 0.5), grad norm 1, running standardisation of observations and values.
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+import gymnasium
+import numpy as np
+import torch
+import warp as wp
+from skrl.envs.wrappers.torch import Wrapper
+from skrl.models.torch import DeterministicMixin, GaussianMixin, Model
+from torch import nn
+
+from ..config import EnvConfig
+from ..env import ACTION_DIM, PickPlaceEnv
+from ..kernels.observe import STATE_DIM
+
+
+class SkrlWrapper(Wrapper):
+    """skrl's torch ``Wrapper`` over a :class:`PickPlaceEnv` (module doc)."""
+
+    def __init__(self, env: PickPlaceEnv) -> None:
+        super().__init__(env)
+        self._observation_space = gymnasium.spaces.Box(-np.inf, np.inf, (STATE_DIM,), np.float32)
+        self._action_space = gymnasium.spaces.Box(-1.0, 1.0, (ACTION_DIM,), np.float32)
+        self._state: torch.Tensor | None = None
+
+    @property
+    def observation_space(self) -> gymnasium.Space:
+        return self._observation_space
+
+    @property
+    def state_space(self) -> gymnasium.Space:
+        return self._observation_space
+
+    @property
+    def action_space(self) -> gymnasium.Space:
+        return self._action_space
+
+    def reset(self) -> tuple[torch.Tensor, dict[str, Any]]:
+        self._state = self._env.reset()["state"].clone()
+        return self._state, {}
+
+    def step(self, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, Any]:
+        obs, reward, terminated, truncated, info = self._env.step(actions.contiguous())
+        self._state = obs["state"].clone()
+        ended = terminated | truncated
+        count = ended.sum().clamp_min(1)
+        rates = {f"{k}_rate": (info[k] & ended).sum() / count for k in ("grasped", "lifted_aligned", "stacked")}
+        infos = dict(info, episode=rates)
+        return self._state, reward.view(-1, 1), terminated.view(-1, 1), truncated.view(-1, 1), infos
+
+    def state(self) -> torch.Tensor | None:
+        return self._state
+
+    def render(self, *args: Any, **kwargs: Any) -> None:
+        return None
+
+    def close(self) -> None:
+        return None
+
+
+def _mlp(inputs: int, outputs: int) -> nn.Sequential:
+    return nn.Sequential(
+        nn.Linear(inputs, 256), nn.ELU(), nn.Linear(256, 128), nn.ELU(), nn.Linear(128, 64), nn.ELU(),
+        nn.Linear(64, outputs),
+    )  # fmt: skip
+
+
+class Policy(GaussianMixin, Model):
+    """Gaussian policy: MLP mean, state-independent learned log-std (initially 0)."""
+
+    def __init__(self, observation_space: Any, state_space: Any, action_space: Any, device: Any) -> None:
+        Model.__init__(
+            self, observation_space=observation_space, state_space=state_space, action_space=action_space, device=device
+        )
+        GaussianMixin.__init__(
+            self, clip_actions=False, clip_log_std=True, min_log_std=-20, max_log_std=2, role="policy"
+        )
+        self.net = _mlp(self.num_observations, self.num_actions)
+        self.log_std_parameter = nn.Parameter(torch.zeros(self.num_actions))
+
+    def compute(self, inputs: dict[str, torch.Tensor], role: str = "") -> tuple[torch.Tensor, dict[str, Any]]:
+        return self.net(inputs["observations"]), {"log_std": self.log_std_parameter}
+
+
+class Value(DeterministicMixin, Model):
+    """Value function: MLP on the critic's state."""
+
+    def __init__(self, observation_space: Any, state_space: Any, action_space: Any, device: Any) -> None:
+        Model.__init__(
+            self, observation_space=observation_space, state_space=state_space, action_space=action_space, device=device
+        )
+        DeterministicMixin.__init__(self, clip_actions=False, role="value")
+        self.net = _mlp(self.num_states, 1)
+
+    def compute(self, inputs: dict[str, torch.Tensor], role: str = "") -> tuple[torch.Tensor, dict[str, Any]]:
+        return self.net(inputs["states"]), {}
+
+
+def paper_agent(env: SkrlWrapper, out: str, horizon: int = 32) -> Any:
+    """skrl's PPO agent with the paper's settings (module doc), logging under ``out``."""
+    from skrl.agents.torch.ppo import PPO, PPO_CFG
+    from skrl.memories.torch import RandomMemory
+    from skrl.resources.preprocessors.torch import RunningStandardScaler
+    from skrl.resources.schedulers.torch import KLAdaptiveLR
+
+    device, spaces = env.device, (env.observation_space, env.state_space, env.action_space)
+    models = {"policy": Policy(*spaces, device), "value": Value(*spaces, device)}
+    cfg = PPO_CFG(
+        rollouts=horizon, learning_epochs=5, mini_batches=4, discount_factor=0.99, gae_lambda=0.95,
+        learning_rate=5e-4, learning_rate_scheduler=KLAdaptiveLR,
+        learning_rate_scheduler_kwargs={"kl_threshold": 0.008},
+        observation_preprocessor=RunningStandardScaler,
+        observation_preprocessor_kwargs={"size": env.observation_space, "device": device},
+        state_preprocessor=RunningStandardScaler, state_preprocessor_kwargs={"size": env.state_space, "device": device},
+        value_preprocessor=RunningStandardScaler, value_preprocessor_kwargs={"size": 1, "device": device},
+        grad_norm_clip=1.0, ratio_clip=0.2, value_clip=0.2, entropy_loss_scale=0.0, value_loss_scale=2.0,
+        time_limit_bootstrap=True,
+    )  # fmt: skip
+    cfg.experiment.directory, cfg.experiment.experiment_name = out, "ppo"
+    cfg.experiment.write_interval, cfg.experiment.checkpoint_interval = horizon, 0
+    memory = RandomMemory(memory_size=horizon, num_envs=env.num_envs, device=device)
+    return PPO(models=models, memory=memory, observation_space=spaces[0], state_space=spaces[1],
+               action_space=spaces[2], device=device, cfg=cfg)  # fmt: skip
+
+
+def main(argv: list[str] | None = None) -> int:
+    from skrl.trainers.torch import SequentialTrainer
+
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--num-envs", type=int, default=64)
+    parser.add_argument("--device", default="cuda:0" if torch.cuda.is_available() else "cpu")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--timesteps", type=int, default=3200, help="env steps per env")
+    parser.add_argument("--out", default="runs/skrl", help="log folder (TensorBoard)")
+    args = parser.parse_args(argv)
+    wp.config.log_level = wp.LOG_WARNING
+    torch.manual_seed(args.seed)
+    env = SkrlWrapper(PickPlaceEnv(EnvConfig(num_envs=args.num_envs, device=args.device, seed=args.seed, image_size=8)))
+    agent = paper_agent(env, args.out)
+    SequentialTrainer(env=env, agents=agent, cfg={"timesteps": args.timesteps, "headless": True}).train()
+    print(f"skrl run in {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,156 @@
+"""Other trainers drive the real env through our adapters: Gymnasium's vector API, rl_games, rsl_rl and skrl.
+
+Each library's own code runs a few iterations (its PPO where it has one); every reset and step it makes is
+recorded at the adapter, with the rewards and dones it was given. A direct :class:`PickPlaceEnv` loop fed the same
+calls must see the same rewards and dones, so the adapters change nothing on the way.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from monopick import EnvConfig, PickPlaceEnv
+
+CFG = dict(num_envs=4, device="cpu", seed=7, image_size=8, episode_length=20)
+
+
+class Recorded:
+    """Wraps ``adapter.reset`` / ``adapter.step`` to log what the library asked for and was given."""
+
+    def __init__(self, adapter, rewards_of, dones_of) -> None:
+        self.calls: list[tuple[str, torch.Tensor | None, torch.Tensor | None, torch.Tensor | None]] = []
+        reset, step = getattr(adapter, "reset", None), adapter.step  # rsl_rl's VecEnv has no reset
+
+        def recorded_reset(*args, **kwargs):
+            self.calls.append(("reset", None, None, None))
+            return reset(*args, **kwargs)
+
+        def recorded_step(actions):
+            out = step(actions)
+            actions = torch.as_tensor(np.asarray(actions) if not torch.is_tensor(actions) else actions)
+            self.calls.append(("step", actions.clone(), rewards_of(out).clone(), dones_of(out).clone()))
+            return out
+
+        adapter.step = recorded_step
+        if reset is not None:
+            adapter.reset = recorded_reset
+
+    def replay_matches(self, **overrides) -> int:
+        """Feed the calls to a fresh env; assert its rewards and dones equal the recorded ones; returns the steps."""
+        env = PickPlaceEnv(EnvConfig(**dict(CFG, **overrides)))
+        steps = 0
+        for kind, actions, reward, done in self.calls:
+            if kind == "reset":
+                env.reset()
+                continue
+            _, r, terminated, truncated, _ = env.step(actions.to(torch.float32))
+            torch.testing.assert_close(reward.reshape(-1), r, rtol=0, atol=0)
+            assert torch.equal(done.reshape(-1).bool(), terminated | truncated)
+            steps += 1
+        assert steps > 0 and self.calls[0][0] == "reset"
+        return steps
+
+
+def test_gymnasium_vector_env_shares_the_env_buffers_and_passes_the_single_env_checker():
+    import gymnasium as gym
+    from gymnasium.utils.env_checker import check_env
+    from gymnasium.vector import AutoresetMode
+
+    import monopick.gym  # noqa: F401  (registers the ids)
+
+    envs = gym.make_vec("monopick/PickStack-v0", num_envs=4, **{k: v for k, v in CFG.items() if k != "num_envs"})
+    assert envs.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
+    record = Recorded(envs.unwrapped, lambda out: out[1], lambda out: out[2] | out[3])
+    obs, _ = envs.reset()
+    assert envs.observation_space.contains({k: v.numpy() for k, v in obs.items()})
+    for key in ("rgb", "cpe", "state"):
+        assert obs[key].data_ptr() == envs.unwrapped.env.obs[key].data_ptr()  # the env's own buffer, no copy
+    generator = np.random.default_rng(0)
+    for _ in range(30):  # past the 20-step time limit: every world resets inside a step
+        obs, reward, terminated, truncated, info = envs.step(generator.uniform(-1, 1, (4, 7)).astype(np.float32))
+    assert info["_final_info"].dtype == torch.bool and "final_state" in info
+    assert record.replay_matches() == 30
+    check_env(gym.make("monopick/PickStack-Pixels-v0", image_size=16, device="cpu").unwrapped)
+
+
+def test_gymnasium_refuses_bad_specs_with_clear_errors():
+    import gymnasium as gym
+
+    import monopick.gym  # noqa: F401
+
+    with pytest.raises(gym.error.Error, match="`v9`.*doesn.t exist"):
+        gym.make_vec("monopick/PickStack-v9", num_envs=2)
+    with pytest.raises(ValueError, match="num_envs"):
+        gym.make_vec("monopick/PickStack-v0", num_envs=0, device="cpu")
+    with pytest.raises(TypeError, match="unknown monopick env setting.*imagesize"):
+        gym.make_vec("monopick/PickStack-v0", num_envs=2, imagesize=8)
+    with pytest.raises(ValueError, match="observation keys"):
+        monopick.gym.PickStackVectorEnv(2, keys=("rgb", "depth"), device="cpu")
+
+
+def test_rl_games_ppo_drives_the_env_and_logs_our_columns(tmp_path):
+    from rl_games.torch_runner import Runner
+
+    from monopick.integrations import rl_games_vecenv as rlg
+
+    rlg.register()
+    made = []
+    original = rlg.RlGamesVecEnv.__init__
+
+    def init(self, *args, **kwargs):
+        original(self, *args, **kwargs)
+        made.append((self, Recorded(self, lambda out: out[1], lambda out: out[2])))
+
+    rlg.RlGamesVecEnv.__init__ = init
+    try:
+        env_config = {k: v for k, v in CFG.items() if k not in ("num_envs", "device", "seed")}
+        params = rlg.paper_params(4, "cpu", tmp_path / "run", seed=CFG["seed"], max_epochs=2, env_config=env_config)
+        runner = Runner(algo_observer=rlg.MonopickObserver(tmp_path / "run"))
+        runner.load({"params": params})
+        runner.run({"train": True, "play": False, "checkpoint": None, "sigma": None})
+    finally:
+        rlg.RlGamesVecEnv.__init__ = original
+    ((adapter, record),) = made
+    assert record.replay_matches() == 2 * 32
+    state = adapter.env.obs["state"]
+    assert adapter.step(torch.zeros(4, 7))[0].data_ptr() == state.data_ptr()  # rl_games reads the env's buffer
+    lines = (tmp_path / "run" / "metrics.csv").read_text().splitlines()
+    assert len(lines) == 3 and lines[0].startswith("iteration,env_steps") and lines[2].startswith("2,256,")
+
+
+def test_rsl_rl_ppo_drives_the_env_with_actor_and_critic_groups(tmp_path):
+    from rsl_rl.runners import OnPolicyRunner
+
+    from monopick.integrations.rsl_rl_vecenv import RslRlVecEnv, train_config
+
+    env = RslRlVecEnv(EnvConfig(**CFG), pixels=True)
+    record = Recorded(env, lambda out: out[1], lambda out: out[2])
+    record.calls.append(("reset", None, None, None))  # the adapter reset the env when it was made
+    cfg = train_config("pixels", horizon=8)
+    cfg["actor"]["cnn_cfg"]["output_channels"] = [4, 8]  # 8 x 8 images: two pooled convs
+    runner = OnPolicyRunner(env, cfg, log_dir=None, device="cpu")
+    runner.learn(num_learning_iterations=2)
+    assert record.replay_matches() == 2 * 8
+    obs = env.get_observations()
+    assert obs["state"].data_ptr() != env.env.obs["state"].data_ptr()  # the one documented copy
+    assert torch.equal(obs["state"], env.env.obs["state"]) and obs["rgb"].dtype == torch.float32
+    torch.testing.assert_close(obs["rgb"], env.env.obs["rgb"].float() / 255)
+
+
+def test_skrl_ppo_drives_the_env(tmp_path):
+    from skrl.trainers.torch import SequentialTrainer
+
+    from monopick.integrations.skrl_wrapper import SkrlWrapper, paper_agent
+
+    env = SkrlWrapper(PickPlaceEnv(EnvConfig(**CFG)))
+    record = Recorded(env, lambda out: out[1], lambda out: out[2] | out[3])
+    agent = paper_agent(env, str(tmp_path), horizon=8)
+    SequentialTrainer(
+        env=env,
+        agents=agent,
+        cfg={"timesteps": 24, "headless": True, "disable_progressbar": True, "close_environment_at_exit": False},
+    ).train()
+    assert record.replay_matches() == 24
+    assert torch.equal(env.state(), env._env.obs["state"])
