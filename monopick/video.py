@@ -64,7 +64,8 @@ class EpisodeVideo:
             try:
                 import imageio.v3 as iio  # optional dependency: monopick[video]
             except ImportError as error:
-                raise ValueError(f"writing {self.path} needs imageio and PyAV: pip install 'monopick[video]'") from error
+                needs = "needs imageio and PyAV: pip install 'monopick[video]'"
+                raise ValueError(f"writing {self.path} {needs}") from error
             self._writer = iio.imopen(self.path, "w", plugin="pyav")
             self._writer.init_video_stream("libx264", fps=fps)
 
