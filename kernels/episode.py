@@ -13,6 +13,11 @@ Phase flags (sticky within an episode; ``S_a``/``S_b`` cube sides, ``z_t`` table
 
 A world is unhealthy when any of its body poses is not finite or a body moves faster than ``max_body_speed``;
 it is truncated and counted in ``physics_resets``.
+
+Success bonus (``EnvConfig.success_bonus``): a stack ends the episode, so under the paper's reward a policy that
+hovers aligned over the purple cube until the time limit collects more than one that stacks. With the bonus the
+successful step also pays ``success_bonus_rate`` (the most a step short of a stack pays, ``w_dis + w_lif + w_ali``)
+for every step left before the limit, so stacking, and stacking sooner, is worth more than any waiting.
 """
 
 import warp as wp
@@ -32,6 +37,8 @@ class EpisodeParams:
     release_distance: float
     max_body_speed: float
     max_steps: int
+    success_bonus_rate: float
+    """Paid on a successful step, per step left before the time limit (0: the paper's reward alone)."""
 
 
 @wp.struct
@@ -74,10 +81,10 @@ def update_episodes(
     body_q_in: wp.array(dtype=wp.transform),
     body_qd_in: wp.array(dtype=wp.spatial_vector),
     joint_q_in: wp.array(dtype=float),
-    reward_in: wp.array(dtype=float),
     layout: WorldLayout,
     reward_params: RewardParams,
     params: EpisodeParams,
+    reward_inout: wp.array(dtype=float),
     counters_inout: EpisodeCounters,
     report_out: StepReport,
 ):
@@ -117,10 +124,14 @@ def update_episodes(
     lifted_aligned = c.lifted_aligned[world] or (held and aligned)
     stacked = c.stacked[world] or success
     steps = c.steps[world] + 1
-    ret = c.return_sum[world] + reward_in[world]
-
     terminated = success and healthy
     truncated = (not terminated) and (steps >= params.max_steps or not healthy)
+    reward = reward_inout[world]
+    if terminated:
+        reward = reward + params.success_bonus_rate * float(params.max_steps - steps)
+        reward_inout[world] = reward
+    ret = c.return_sum[world] + reward
+
     if not healthy:
         c.physics_resets[world] = c.physics_resets[world] + 1
     c.steps[world] = steps

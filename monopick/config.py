@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
+from typing import Any
 
 import warp as wp
 
@@ -66,6 +67,9 @@ class EnvConfig:
     """Upper clip of the lift term (the paper clips at 1; the authors' code at 0.7)."""
     reward_weights: tuple[float, float, float, float] = (0.1, 1.5, 2.0, 26.0)
     """Weights (w_dis, w_lif, w_ali, w_sta) of the reward terms (the authors' constants)."""
+    success_bonus: bool = False
+    """Also pay, on the step that stacks, ``w_dis + w_lif + w_ali`` per step left before the time limit: what aligned
+    hovering could still have earned (:mod:`monopick.kernels.episode`). False: the paper's reward alone."""
     stack_xy_tol: float = 0.02
     """Stack pose: largest xy error between the cube centres."""
     stack_z_tol: float = 0.01
@@ -132,3 +136,27 @@ class EnvConfig:
                 raise ValueError(
                     f"EnvConfig.device {device!r} is not available: this machine has {count} CUDA device(s)"
                 )
+
+
+def parse_env_setting(text: str) -> tuple[str, Any]:
+    """``"FIELD=VALUE"`` as an :class:`EnvConfig` field name and a value of that field's type: ``true`` / ``false``
+    for flags, comma-separated numbers for tuples (``action_scale=0.03,0.03,0.03,0.2,0.2,0.2``). ``ValueError``
+    naming the problem otherwise."""
+    name, sep, raw = text.partition("=")
+    name = name.strip().replace("-", "_")
+    defaults = {f.name: f for f in fields(EnvConfig) if f.name != "scene"}
+    if not sep or name not in defaults:
+        raise ValueError(f"--env {text!r}: expected FIELD=VALUE with FIELD one of {sorted(defaults)}")
+    default = EnvConfig().__getattribute__(name)
+    try:
+        if isinstance(default, bool):
+            if raw.strip().lower() not in ("true", "false", "1", "0"):
+                raise ValueError(raw)
+            return name, raw.strip().lower() in ("true", "1")
+        if isinstance(default, tuple):
+            return name, tuple(float(x) for x in raw.split(","))
+        if default is None or isinstance(default, str):
+            return name, raw if raw.lower() != "none" else None
+        return name, type(default)(raw)
+    except ValueError:
+        raise ValueError(f"--env {text!r}: {raw!r} is not a {type(default).__name__}") from None

@@ -217,12 +217,11 @@ class PickPlaceEnv:
                 self.state.body_q,
                 self.state.body_qd,
                 self.state.joint_q,
-                b.reward_terms.reward,
                 self.layout,
                 self.reward_params,
                 self.episode_params,
             ],
-            outputs=[b.episode_counters, b.report],
+            outputs=[b.reward_terms.reward, b.episode_counters, b.report],
         )
 
     def _reset_done_worlds(self) -> None:

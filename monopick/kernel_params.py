@@ -34,6 +34,8 @@ def episode_params(cfg: EnvConfig) -> EpisodeParams:
     p = EpisodeParams()
     p.hold_distance, p.lift_min, p.align_z_band = cfg.hold_distance, cfg.lift_min, cfg.align_z_band
     p.release_distance, p.max_body_speed, p.max_steps = cfg.release_distance, cfg.max_body_speed, cfg.episode_length
+    w_dis, w_lif, w_ali, _ = cfg.reward_weights
+    p.success_bonus_rate = (w_dis + w_lif + w_ali) if cfg.success_bonus else 0.0
     return p
 
 

@@ -25,7 +25,7 @@ from typing import Any
 import warp as wp
 
 from .cli_args import in_flag_words, non_negative_float, non_negative_int, positive_int
-from .config import EnvConfig
+from .config import EnvConfig, parse_env_setting
 from .rl.config import ConfigError, TrainConfig, add_config_arguments, config_from_args
 from .training.checkpoints import load_checkpoint
 from .training.loop import RunSpec, checkpoint_path, train_run
@@ -99,6 +99,14 @@ def build_parser(learner_defaults: TrainConfig | None = None) -> argparse.Argume
         help="with --watch: write a 2-second MP4 from each watch point on (every env's camera beside a third-person "
         "view of the first worlds) instead of a PNG",
     )
+    parser.add_argument(
+        "--env",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help="set any EnvConfig field, e.g. --env success_bonus=true --env episode_length=150 "
+        "--env action_scale=0.03,0.03,0.03,0.2,0.2,0.2 (repeatable; after the preset and the flags above)",
+    )
     add_config_arguments(parser, defaults=learner_defaults, prefix="ppo-")
     return parser
 
@@ -123,6 +131,7 @@ def _configs(args: argparse.Namespace) -> tuple[EnvConfig, TrainConfig, int]:
     for name in ENV_FLAGS:
         if getattr(args, name) is not None:
             env_settings[name] = getattr(args, name)
+    env_settings.update(parse_env_setting(text) for text in args.env)
     env_cfg = EnvConfig(**env_settings)
     env_cfg.validate()
     learner_cfg = config_from_args(args, prefix="ppo-")
@@ -135,7 +144,8 @@ def _flags_given(argv: list[str]) -> set[str]:
     """The argparse names of the flags written on ``argv``, as argparse reads them (``--ppo-lr=1e-3``,
     ``--no-ppo-x`` and abbreviations included): with every default a marker, the flags not given keep it."""
     parser, unset = build_parser(), object()
-    parser.set_defaults(**dict.fromkeys(vars(parser.parse_args([])), unset))
+    appended = {"env"}  # argparse appends to an append flag's default: keep it a list (these are read directly)
+    parser.set_defaults(**dict.fromkeys(set(vars(parser.parse_args([]))) - appended, unset))
     return {name for name, value in vars(parser.parse_args(argv)).items() if value is not unset}
 
 
@@ -143,17 +153,24 @@ def _settings_against_run(args: argparse.Namespace, argv: list[str], resumed: di
     """The settings on ``argv`` that differ from the run being resumed, as ``"--flag asked (the run: saved)"``; a
     resumed run keeps the settings it started with, so these would be silently dropped."""
     given = _flags_given(argv)
-    asked = [(name, getattr(args, name), resumed["env_config"].get(name)) for name in ENV_FLAGS if name in given]
+
+    def flag(name: str) -> str:
+        return f"--{name.replace('_', '-')} "
+
+    asked = [(flag(name), name, getattr(args, name), resumed["env_config"].get(name)) for name in ENV_FLAGS
+             if name in given]  # fmt: skip
+    asked += [(f"--env {field}=", field, value, resumed["env_config"].get(field))
+              for field, value in map(parse_env_setting, args.env)]  # fmt: skip
     asked += [
-        (f"ppo_{field}", getattr(args, f"ppo_{field}"), saved)
+        (flag(f"ppo_{field}"), field, getattr(args, f"ppo_{field}"), saved)
         for field, saved in resumed["ppo_config"].items()
         if f"ppo_{field}" in given
     ]
     if "preset" in given and resumed.get("preset") is not None:  # checkpoints before the preset was saved: unknown
-        asked.append(("preset", args.preset, resumed["preset"]))
+        asked.append((flag("preset"), "preset", args.preset, resumed["preset"]))
     return [
-        f"--{name.replace('_', '-')} {value} (the run: {saved})"
-        for name, value, saved in asked
+        f"{text}{value} (the run: {saved})"
+        for text, name, value, saved in asked
         if _comparable(name, value) != _comparable(name, saved)
     ]
 

@@ -74,3 +74,29 @@ def test_reward_kernel_matches_float64_reference(rng):
         np.testing.assert_allclose(got, want, atol=2e-5 * max(1.0, np.abs(want).max()), err_msg=name)
     # every branch was exercised
     assert (reference[2] > 0).sum() > 10 and (reference[3] > 0).sum() > 10 and (reference[1] > 0).sum() > 100
+
+
+def test_the_success_bonus_pays_what_hovering_could_still_earn_on_the_stacking_step_alone():
+    """Same scenes and actions with and without the bonus: the rewards differ only on the step that stacks, by
+    (w_dis + w_lif + w_ali) per step left before the time limit."""
+    import torch
+
+    from monopick import PickPlaceEnv
+    from monopick.expert import ScriptedExpert
+
+    settings = dict(num_envs=3, device="cpu", seed=4, image_size=8, episode_length=120)
+    paper, bonus = (PickPlaceEnv(EnvConfig(**settings, success_bonus=b)) for b in (False, True))
+    expert = ScriptedExpert(paper)
+    obs, _ = paper.reset(), bonus.reset()
+    stacked = torch.zeros(3, dtype=torch.bool)
+    for _ in range(110):
+        actions = expert(obs)
+        obs, r_paper, done_paper, *_ = paper.step(actions.clone())
+        _, r_bonus, done_bonus, *_, info = bonus.step(actions.clone())
+        assert torch.equal(done_paper, done_bonus)
+        w_dis, w_lif, w_ali, _ = paper.cfg.reward_weights
+        left = (paper.cfg.episode_length - info["episode_steps"]).float()
+        expected = r_paper + torch.where(done_bonus, (w_dis + w_lif + w_ali) * left, 0.0)
+        torch.testing.assert_close(r_bonus, expected, rtol=1e-6, atol=1e-5)
+        stacked |= done_bonus
+    assert stacked.all()  # every world stacked once, so the bonus was paid and checked

@@ -170,3 +170,20 @@ def test_resuming_a_run_logged_with_older_columns_rewrites_its_header(tmp_path):
     logged = rows(run)
     assert list(logged[0]) == list(CSV_COLUMNS) and len(logged) == 2
     assert logged[0]["iteration"] == "7" and logged[0]["val_loss"] == "" and logged[1]["iteration"] == "1"
+
+
+def test_env_settings_are_set_by_name_checked_and_kept_across_a_resume(tmp_path, capsys):
+    settings = ["--env", "success_bonus=true", "--env", "action_scale=0.03,0.03,0.03,0.2,0.2,0.2",
+                "--env", "episode_length=40"]  # fmt: skip
+    run = train([*SMOKE, "--iterations", "1", *settings, "--out", str(tmp_path / "run")])
+    saved = load_checkpoint(run / "checkpoint.pt")["env_config"]
+    assert saved["success_bonus"] is True and saved["episode_length"] == 40
+    assert saved["action_scale"] == (0.03, 0.03, 0.03, 0.2, 0.2, 0.2)
+    resume = [*SMOKE, "--iterations", "2", "--out", str(run), "--resume"]
+    assert main([*resume, "--env", "episode_length=50"]) == 2
+    assert "--env episode_length=50 (the run: 40)" in capsys.readouterr().err
+    assert main([*resume, "--env", "episode_length=40"]) == 0
+    for bad, message in (("nope=1", "FIELD one of"), ("episode_length=long", "not a int"), ("depth", "FIELD=VALUE"),
+                         ("success_bonus=maybe", "not a bool")):  # fmt: skip
+        assert main([*SMOKE, "--env", bad, "--out", str(tmp_path / "bad")]) == 2
+        assert message in capsys.readouterr().err, bad
