@@ -5,12 +5,7 @@
 # $OUT/checklist.tar.gz (or ./gpu_out), with all.log beside it.
 RETURN=${OUT:-gpu_out}
 OUT=runs/gpu_checklist
-mkdir -p "$OUT" "$RETURN"
-export PYTHONPATH=${PYTHONPATH:-/tmp/site} PYTHONUNBUFFERED=1
-python3 -m pip install -q --no-deps --no-build-isolation -e . > "$OUT/pip.log" 2>&1 || { cat "$OUT/pip.log"; exit 1; }
-nvidia-smi --query-gpu=name,driver_version --format=csv,noheader
-git log --oneline -1 2>/dev/null
-quiet() { grep -v "^Module\|^Warp\|CUDA Toolkit\|Devices:\|\"cpu\"\|\"cuda:0\"\|Kernel cache\|/root/.cache" | tee -a "$OUT/all.log"; }
+. benchmarks/gpu_setup.sh
 date +%T; timeout 200 python3 -m monopick.cli demo --policy expert --num-envs 256 --device cuda --json --quiet --out "$OUT/demo256" 2>&1 | quiet
 date +%T; timeout 90 python3 -m monopick.cli eval --policy expert --episodes 150 --device cuda --out "$OUT/eval" --quiet 2>&1 | quiet
 date +%T; timeout 45 python3 -m benchmarks.step_profile --device cuda --num-envs 4096 --steps 10 2>&1 | quiet | tail -11

@@ -88,6 +88,15 @@ def weighted_reward(terms: wp.vec4, params: RewardParams) -> float:
     return params.w_dis * terms[0] + params.w_lif * terms[1] + params.w_ali * terms[2] + params.w_sta * terms[3]
 
 
+@wp.func
+def write_terms(world: int, terms: wp.vec4, params: RewardParams, terms_out: RewardTerms):
+    terms_out.r_dis[world] = terms[0]
+    terms_out.r_lif[world] = terms[1]
+    terms_out.r_ali[world] = terms[2]
+    terms_out.r_sta[world] = terms[3]
+    terms_out.reward[world] = weighted_reward(terms, params)
+
+
 @wp.kernel
 def compute_reward(
     body_q_in: wp.array(dtype=wp.transform),
@@ -105,8 +114,15 @@ def compute_reward(
         body_position(body_q_in, world, layout.grip_body, layout),
         params,
     )
-    terms_out.r_dis[world] = terms[0]
-    terms_out.r_lif[world] = terms[1]
-    terms_out.r_ali[world] = terms[2]
-    terms_out.r_sta[world] = terms[3]
-    terms_out.reward[world] = weighted_reward(terms, params)
+    write_terms(world, terms, params, terms_out)
+
+
+@wp.kernel
+def reward_of_points(points_in: wp.array2d(dtype=wp.vec3), params: RewardParams, terms_out: RewardTerms):
+    """Reward terms from the points ``a, b, c, d, e`` of each world (``points_in`` (N, 5)), for differentiation:
+    the same Algorithm 3 as :func:`compute_reward` without the body lookup."""
+    world = wp.tid()
+    terms = algorithm3(
+        points_in[world, 0], points_in[world, 1], points_in[world, 2], points_in[world, 3], points_in[world, 4], params
+    )
+    write_terms(world, terms, params, terms_out)

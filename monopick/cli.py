@@ -192,6 +192,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="monopick", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     sub.add_parser("train", help="PPO training (see monopick train --help)", add_help=False)
+    sub.add_parser(
+        "grad-demo", help="recover hidden parameters by gradients through the kit (see monopick grad-demo --help)",
+        add_help=False,
+    )  # fmt: skip
     demo = sub.add_parser("demo", help="run one episode per env with a built-in policy, count successes, save mosaics")
     demo.add_argument("--policy", default="expert", help=f"one of {BUILT_IN}, or a policy file of monopick train")
     demo.add_argument("--num-envs", type=positive_int, default=16, help="parallel envs, one episode each")
@@ -251,6 +255,10 @@ def main(argv: list[str] | None = None) -> int:
         from .train import main as train_main
 
         return train_main(argv[1:])
+    if argv[:1] == ["grad-demo"]:
+        from .grad_demo import main as grad_demo_main
+
+        return grad_demo_main(argv[1:])
     parser = build_parser()
     try:
         args = parser.parse_args(argv)

@@ -47,9 +47,13 @@ def test_dls_targets_match_float64_reference(rng):
     got_q = target_q.numpy().reshape(n, -1)
     got_qd = target_qd.numpy().reshape(n, -1)
     got_dq = got_q[:, :6].astype(np.float64) - q[:, :6]
-    # float32 Cholesky of J J^T + damping^2 I (condition number up to ~1e4 here)
+    # float32 Cholesky of J J^T + damping^2 I: each world's error is bounded by its condition number times
+    # float32's epsilon (the condition number reaches ~1e4 here, so one fixed tolerance would be too loose or flaky)
     assert np.linalg.norm(got_dq - dq) / np.linalg.norm(dq) < 1e-3
-    np.testing.assert_allclose(got_dq, dq, atol=1e-4)
+    condition = np.linalg.cond(j64 @ j64.transpose(0, 2, 1) + lam2 * np.eye(6))
+    world_error = np.linalg.norm(got_dq - dq, axis=1)
+    bound = 1e-6 + 20 * np.finfo(np.float32).eps * condition * np.linalg.norm(dq, axis=1)
+    assert (world_error <= bound).all(), (world_error / bound).max()
     np.testing.assert_allclose(got_qd[:, :6] * cfg.policy_dt, got_dq, atol=1e-5)
     opening = np.where(actions[:, 6] >= 0, cfg.scene.finger_open, 0.0)
     np.testing.assert_allclose(got_q[:, 6], opening)

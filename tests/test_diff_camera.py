@@ -56,7 +56,7 @@ def _random_scene(rng, worlds: int = 2, kinds=("box", "sphere", "capsule", "cyli
     body_q[:, :3] = corners[: len(kinds)].repeat(worlds, 1) + jitter  # 30 cm apart, each within 13 cm of its centre
     quat = torch.as_tensor(rng.normal(size=(model.body_count, 4)), dtype=torch.float32)
     body_q[:, 3:] = quat / quat.norm(dim=1, keepdim=True)
-    eyes = [rng.uniform([-0.2, -0.2, 0.55], [0.2, 0.2, 0.65]) for _ in range(worlds)]  # shapes ~6 px across
+    eyes = [rng.uniform([-0.2, -0.2, 0.55], [0.2, 0.2, 0.65]) for _ in range(worlds)]
     cams = torch.tensor([list(look_at(e, (0.0, 0.0, 0.15))) for e in eyes], dtype=torch.float32)
     return model, body_q.view(worlds, -1, 7), cams
 
@@ -87,16 +87,19 @@ def test_gradients_match_central_differences_and_a_wrong_one_is_caught(rng):
     sum along random directions of all inputs (body poses, camera poses, colours). Lit by ambient light alone, so
     that a box's faces share one colour and its creases (jumps in the hard image too) stay out of the way."""
     model, body_q, cams = _random_scene(rng)
-    camera = SoftCamera(RayCastCamera(model, 24, 20, fov_deg=60.0, ambient=1.0, light_color=0.0))
-    weights = torch.as_tensor(rng.uniform(0, 1, (2, 3, 20, 24)), dtype=torch.float64)
+    camera = SoftCamera(RayCastCamera(model, 48, 40, fov_deg=60.0, ambient=1.0, light_color=0.0))
+    weights = torch.as_tensor(rng.uniform(0, 1, (2, 3, 40, 48)), dtype=torch.float64)
     colors = camera.base_colors.clone()
 
     def loss_of(bq, cam, col):  # summed in float64: float32 sums would drown a small step in rounding
-        rgb, _ = camera.render(bq, cam, colors=col, edge_px=1.5)
+        rgb, _ = camera.render(bq, cam, colors=col, edge_px=1.0)
         return (rgb.double() * weights).sum()
 
-    errors = directional_check(loss_of, [body_q, cams, colors], rng)
-    assert max(errors) < 0.03, errors
+    errors = sorted(directional_check(loss_of, [body_q, cams, colors], rng, tries=8))
+    # Coverage inside a silhouette follows the distance to its nearest edge, which has a ridge (a kink) where the
+    # nearest edge changes, in the middle of a silhouette narrower than twice the margin: a step that straddles one
+    # sees a slope the gradient has on neither side, so a few directions in eight may be off by several %.
+    assert errors[3] < 0.02 and errors[5] < 0.06, errors
     bq = body_q.clone().requires_grad_(True)
     loss_of(bq, cams, colors).backward()
     assert bq.grad.abs().sum() > 0 and torch.isfinite(bq.grad).all()
@@ -104,7 +107,7 @@ def test_gradients_match_central_differences_and_a_wrong_one_is_caught(rng):
     def wrong_loss_of(bq, cam, col):  # the same loss with a gradient 20 % too large
         return loss_of(*(x + 0.2 * (x - x.detach()) for x in (bq, cam, col)))
 
-    assert max(directional_check(wrong_loss_of, [body_q, cams, colors], rng)) > 0.03  # the check can fail
+    assert sorted(directional_check(wrong_loss_of, [body_q, cams, colors], rng, tries=8))[3] > 0.02  # it can fail
 
 
 def test_shaded_pixels_differentiate_as_central_differences_say(rng):

@@ -100,3 +100,46 @@ def test_the_success_bonus_pays_what_hovering_could_still_earn_on_the_stacking_s
         torch.testing.assert_close(r_bonus, expected, rtol=1e-6, atol=1e-5)
         stacked |= done_bonus
     assert stacked.all()  # every world stacked once, so the bonus was paid and checked
+
+
+def test_the_differentiable_reward_matches_the_kernel_and_central_differences_of_the_float64_reference(rng):
+    """``monopick.diff.algorithm3_reward``: values as the float64 transcription, gradients with respect to all five
+    points as its central differences (h = 1e-6 m, exact in float64), in every world whose branches (lifted,
+    stack pose, clip, the two maxima) stay the same within h; a gradient 5 % off fails."""
+    import torch
+
+    from monopick.diff.reward import algorithm3_reward
+
+    cfg = EnvConfig(lift_clip=0.7 + 0.3 * rng.random(), reward_alpha=0.5 + 10 * rng.random())
+    n, h = 256, 1e-6
+    p = random_points(rng, n, cfg)[:, :5].astype(np.float32).astype(np.float64)
+    points = torch.tensor(p, requires_grad=True)
+    reward, terms = algorithm3_reward(points, cfg)
+    reward.sum().backward()
+    want = algorithm3(p, cfg)
+    np.testing.assert_allclose(reward.detach().numpy(), want[4], atol=2e-5 * max(1.0, np.abs(want[4]).max()))
+    np.testing.assert_allclose(terms["r_ali"].detach().numpy(), want[2], atol=2e-5)
+
+    def branches(q):
+        gap = lambda i, j: np.linalg.norm(q[:, i] - q[:, j], axis=-1)  # noqa: E731
+        r_dis_raw = 1 - np.tanh(cfg.reward_alpha * (gap(A, C) + gap(A, D) + 3 * gap(A, E)))
+        r_dis, lifted, r_ali, r_sta, _ = algorithm3(q, cfg)
+        raw_lift = (q[:, A, 2] - cfg.scene.table_center[2] - cfg.scene.white_size / 2) / cfg.scene.purple_size
+        above = [lifted > 0.5, r_sta > 0, raw_lift > 0, raw_lift < cfg.lift_clip, r_ali > r_dis_raw]
+        return np.stack([*above, r_sta > np.maximum(r_dis_raw, r_ali), gap(A, E) < 1])
+
+    fd, smooth = np.zeros_like(p), np.ones(n, dtype=bool)
+    base = branches(p)
+    for i in range(5):
+        for j in range(3):
+            plus, minus = p.copy(), p.copy()
+            plus[:, i, j] += h
+            minus[:, i, j] -= h
+            fd[:, i, j] = (algorithm3(plus, cfg)[4] - algorithm3(minus, cfg)[4]) / (2 * h)
+            smooth &= (branches(plus) == base).all(0) & (branches(minus) == base).all(0)
+    assert smooth.sum() > 0.9 * n
+    grad = points.grad.numpy()
+    scale = np.abs(fd[smooth]).max()
+    np.testing.assert_allclose(grad[smooth], fd[smooth], atol=1e-4 * scale)
+    assert np.abs(1.05 * grad[smooth] - fd[smooth]).max() > 1e-4 * scale  # the check can tell a wrong gradient
+    assert np.abs(grad[smooth]).max() > 1.0 and (np.abs(grad[smooth][:, B]) > 0).any()  # r_ali's b-gradient exercised

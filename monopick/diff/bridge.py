@@ -42,6 +42,9 @@ class TapedOp:
         """Launch the kernels (they are recorded: this runs inside the tape)."""
         raise NotImplementedError
 
+    def before_backward(self) -> None:
+        """Raise if the recorded tape can no longer be replayed (something it read was rewritten since)."""
+
 
 def _view(tensor: torch.Tensor, dtype: Any, grad: torch.Tensor | None) -> wp.array:
     """Zero-copy Warp view of ``tensor`` (with ``grad`` as its gradient buffer, if given)."""
@@ -77,6 +80,7 @@ class _Function(torch.autograd.Function):
                 f"{ctx.op.name}: backward ran twice through one forward; the Warp tape is replayed once (its "
                 "intermediate arrays keep their last values), so run the forward again instead of retain_graph=True"
             )
+        ctx.op.before_backward()
         for buffer, grad in zip(ctx.out_grads.values(), grad_outputs, strict=True):
             buffer.copy_(grad)
         with wp.ScopedDevice(ctx.device):
@@ -100,5 +104,6 @@ def apply(op: TapedOp, **inputs: torch.Tensor) -> tuple[torch.Tensor, ...]:
         raise ValueError(
             f"{op.name}: no gradient with respect to {refused}; differentiable inputs: {sorted(op.differentiable)}"
         )
+    wp.init()  # idempotent; the torch views below need the runtime
     names = tuple(op.inputs)
     return _Function.apply(op, names, *(inputs[n] for n in names))

@@ -35,7 +35,7 @@ from rl_games.common import env_configurations, vecenv
 from rl_games.common.algo_observer import AlgoObserver
 from rl_games.common.ivecenv import IVecEnv
 
-from ..config import EnvConfig
+from ..config import EnvConfig, parse_env_setting
 from ..env import ACTION_DIM, PickPlaceEnv
 from ..kernels.observe import STATE_DIM
 from ..training.runlog import CSV_COLUMNS
@@ -199,7 +199,7 @@ def train(args: argparse.Namespace) -> Path:
 
     register()
     out = Path(args.out)
-    env_config = {"reward_alpha": args.reward_alpha} if args.reward_alpha is not None else {}
+    env_config = dict(map(parse_env_setting, args.env))
     params = paper_params(args.num_envs, args.device, out, args.seed, args.max_frames, args.max_epochs, env_config)
     runner = Runner(algo_observer=MonopickObserver(out))
     runner.load({"params": params})
@@ -214,7 +214,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--max-frames", type=int, default=1_000_000, help="env steps to train for (all envs)")
     parser.add_argument("--max-epochs", type=int, default=-1, help="or PPO iterations (-1: no limit)")
-    parser.add_argument("--reward-alpha", type=float, default=None, help="EnvConfig.reward_alpha (default 10)")
+    parser.add_argument("--env", action="append", default=[], metavar="FIELD=VALUE",
+                        help="set an EnvConfig field (repeatable), as for monopick train")  # fmt: skip
     parser.add_argument("--out", default="runs/rl_games")
     args = parser.parse_args(argv)
     wp.config.log_level = wp.LOG_WARNING

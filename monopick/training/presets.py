@@ -39,6 +39,43 @@ PRESETS: dict[str, dict[str, Any]] = {
         "ppo": {"obs_mode": "state", "init_log_std": -1.0, "lr_schedule": "fixed", "lr": 3e-4},
         "iterations": 1000,
     },
+    "ppo-state": {
+        "doc": "PPO on the privileged state on 4096 GPU envs with the reward and action settings that grasped most "
+        "often on 128 CPU envs (issue #23): r_dis gain alpha 0.5, a success bonus, finer steps (3 cm, 0.15 rad)",
+        "env": {
+            "num_envs": 4096,
+            "image_size": 8,
+            "validate_actions": False,
+            "reward_alpha": 0.5,
+            "success_bonus": True,
+            "action_scale": (0.03, 0.03, 0.03, 0.15, 0.15, 0.15),
+        },
+        "ppo": {"obs_mode": "state", "init_log_std": -1.0, "lr_schedule": "fixed", "lr": 3e-4},
+        "iterations": 3000,
+    },
+    "ppo-pixels": {
+        "doc": "PPO on the eye-in-hand image and CPE (the paper's method) on 2048 GPU envs, 64x64, fast network, "
+        "asymmetric critic, with the env settings of ppo-state",
+        "env": {
+            "num_envs": 2048,
+            "image_size": 64,
+            "validate_actions": False,
+            "reward_alpha": 0.5,
+            "success_bonus": True,
+            "action_scale": (0.03, 0.03, 0.03, 0.15, 0.15, 0.15),
+        },
+        "ppo": {
+            "obs_mode": "pixels",
+            "network": "fast",
+            "asymmetric_critic": True,
+            "init_log_std": -1.0,
+            "horizon": 32,
+            "mini_epochs": 2,
+            "lr_schedule": "fixed",
+            "lr": 3e-4,
+        },
+        "iterations": 3000,
+    },
     "paper-pixels": {
         "doc": "the paper's eye-in-hand policy (RGB + CPE), distilled from the scripted expert by DAgger on 2048 GPU "
         "envs, 64x64, 2 stacked frames, fast network; a quarter of the envs stays with the expert, an eighth is held "
