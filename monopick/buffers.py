@@ -37,11 +37,14 @@ INFO_KEYS = (
     "episode_return",
     "physics_resets",
     "nonfinite_actions",
+    "solver_overflow",
     "final_state",
 )
 """``info`` entries: the episode's phase flags, this step's reward terms, the episode's steps and return, faults
-counted over the env's life per world (blown-up physics, steps whose actions held NaN or inf) and the privileged
-state after the step's physics (for a world that finished, its last state)."""
+counted over the env's life per world (blown-up physics, steps whose actions held NaN or inf, and the bitmask of
+MuJoCo-Warp's overflows, ``mujoco_warp.OverflowType``: contact or constraint buffers full, solver or line-search
+iteration limits reached ...) and the privileged state after the step's physics (for a world that finished, its last
+state)."""
 _FLAGS = ("grasped", "lifted_aligned", "stacked")
 _TERMS = ("r_dis", "r_lif", "r_ali", "r_sta")
 

@@ -47,6 +47,14 @@ class EnvConfig:
     """Duration of one policy step."""
     physics_substeps: int = 2
     """Physics steps per policy step."""
+    solver_iterations: int = 20
+    """MuJoCo-Warp's constraint solver iterations per substep (``benchmarks.fidelity`` trades them for speed)."""
+    solver_ls_iterations: int = 10
+    """... and line-search iterations per solver iteration."""
+    solver_integrator: str = "implicitfast"
+    """MuJoCo-Warp's integrator: ``"implicitfast"`` or ``"euler"``."""
+    solver_cone: str = "elliptic"
+    """Friction cone: ``"elliptic"`` (holds a grasp without slip) or ``"pyramidal"``."""
     action_scale: tuple[float, float, float, float, float, float] = (0.1, 0.1, 0.1, 0.5, 0.5, 0.5)
     """End-effector pose change per policy step at action 1: (m, m, m, rad, rad, rad)."""
     ik_damping: float = 0.05
@@ -95,7 +103,8 @@ class EnvConfig:
 
     def validate(self) -> None:
         """Raise ``TypeError`` / ``ValueError`` naming the first field that cannot work."""
-        for name in ("num_envs", "seed", "image_size", "episode_length", "physics_substeps"):
+        for name in ("num_envs", "seed", "image_size", "episode_length", "physics_substeps", "solver_iterations",
+                     "solver_ls_iterations"):  # fmt: skip
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int):
                 raise TypeError(f"EnvConfig.{name} must be an int, got {type(value).__name__} {value!r}")
@@ -107,6 +116,16 @@ class EnvConfig:
             raise ValueError(f"EnvConfig.episode_length must be >= 1, got {self.episode_length}")
         if self.physics_substeps < 1:
             raise ValueError(f"EnvConfig.physics_substeps must be >= 1, got {self.physics_substeps}")
+        if self.solver_iterations < 1 or self.solver_ls_iterations < 1:
+            raise ValueError(
+                f"EnvConfig.solver_iterations and solver_ls_iterations must be >= 1, got {self.solver_iterations}, "
+                f"{self.solver_ls_iterations}"
+            )
+        if self.solver_integrator not in ("implicitfast", "euler") or self.solver_cone not in ("elliptic", "pyramidal"):
+            raise ValueError(
+                f"EnvConfig.solver_integrator must be 'implicitfast' or 'euler' and solver_cone 'elliptic' or "
+                f"'pyramidal', got {self.solver_integrator!r}, {self.solver_cone!r}"
+            )
         if not 0.0 < self.fov_deg < 180.0:
             raise ValueError(f"EnvConfig.fov_deg must be in (0, 180), got {self.fov_deg}")
         if not self.policy_dt > 0.0:

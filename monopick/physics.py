@@ -12,25 +12,31 @@ import warp as wp
 from newton.solvers import SolverMuJoCo
 
 
-def make_solver(model: newton.Model, use_mujoco_cpu: bool = False) -> SolverMuJoCo:
+def make_solver(
+    model: newton.Model, use_mujoco_cpu: bool = False, iterations: int = 20, ls_iterations: int = 10,
+    integrator: str = "implicitfast", cone: str = "elliptic",
+) -> SolverMuJoCo:  # fmt: skip
     """Newton's MuJoCo solver as this scene needs it: elliptic friction cones with a high impedance ratio hold a
-    grasp without slip; contact and constraint budgets per world fit two cubes, two fingers and the table."""
+    grasp without slip; contact and constraint budgets per world fit two cubes, two fingers and the table. The
+    keyword settings are :class:`monopick.EnvConfig`'s ``solver_*`` fields."""
     solver = SolverMuJoCo(
         model,
         use_mujoco_cpu=use_mujoco_cpu,
         solver="newton",
-        integrator="implicitfast",
-        cone="elliptic",
+        integrator=integrator,
+        cone=cone,
         impratio=10.0,
-        iterations=20,
-        ls_iterations=10,
+        iterations=iterations,
+        ls_iterations=ls_iterations,
         nconmax=64,
         njmax=256,
     )
     if solver.mjw_model is not None:
-        # The line search sometimes stops at its 10 iterations while a grasp is squeezed; the solution is still
-        # used (the expert stacks 150/150) and a printf per world and step would bury every log.
-        solver.mjw_model.opt.warn_overflow &= ~int(mujoco_warp.OverflowType.LS_ITERATIONS)
+        # The solver and its line search sometimes stop at their iteration limits while a grasp is squeezed or
+        # random actions jam the fingers; the solution is still used (the expert stacks 150/150) and a printf per
+        # world and step would bury every log. Both are counted instead, in info["solver_overflow"].
+        limits = mujoco_warp.OverflowType.LS_ITERATIONS | mujoco_warp.OverflowType.ITERATIONS
+        solver.mjw_model.opt.warn_overflow &= ~int(limits)
     return solver
 
 
@@ -41,11 +47,12 @@ class Physics:
         model: the finalized scene (:func:`monopick.scene.build_scene`).
         policy_dt: duration of one policy step [s].
         substeps: solver steps per policy step.
+        solver_settings: keyword arguments of :func:`make_solver`.
     """
 
-    def __init__(self, model: newton.Model, policy_dt: float, substeps: int) -> None:
+    def __init__(self, model: newton.Model, policy_dt: float, substeps: int, **solver_settings) -> None:
         self.model = model
-        self.solver = make_solver(model)
+        self.solver = make_solver(model, **solver_settings)
         self.state = model.state()
         self.control = model.control()
         self.substeps = substeps

@@ -47,11 +47,15 @@ class EpisodeStats:
         self._extra = {
             name: torch.zeros((), dtype=torch.float64, device=self.device) for name in self.FLAGS + self.TERMS
         }
+        self._faults: dict[str, torch.Tensor] = {}
 
     FLAGS = ("grasped", "lifted_aligned", "stacked")
     """Per-episode phase flags of ``info`` averaged over finished episodes (``*_rate``)."""
     TERMS = ("r_dis", "r_lif", "r_ali", "r_sta")
     """Per-step reward terms of ``info`` averaged over steps."""
+    FAULTS = ("physics_resets", "nonfinite_actions", "solver_overflow")
+    """Faults ``info`` counts over each world's life: the totals over the worlds (for ``solver_overflow``, the
+    worlds with any overflow bit), as of the last step seen."""
 
     def update(
         self,
@@ -75,6 +79,8 @@ class EpisodeStats:
         for name in self.TERMS:
             if info is not None and name in info:
                 self._extra[name] += (info[name].to(torch.float64) * weight).sum()
+        if info is not None:
+            self._faults = {name: info[name] for name in self.FAULTS if name in info}  # the env's own counters
         r = reward.to(torch.float64)
         self.episode_return += r
         self.episode_length += 1.0
@@ -106,12 +112,15 @@ class EpisodeStats:
 
         Keys: episodes, episode_return, episode_length, success_rate (NaN without
         finished episodes), reward_mean (mean per-step reward), ``<flag>_rate`` for each
-        of :attr:`FLAGS` and the per-step mean of each of :attr:`TERMS`."""
-        extra = torch.stack([self._extra[k] for k in self.FLAGS + self.TERMS])
+        of :attr:`FLAGS`, the per-step mean of each of :attr:`TERMS` and the totals of :attr:`FAULTS` (where the env
+        reports them)."""
+        faults = [(v != 0) if k == "solver_overflow" else v for k, v in self._faults.items()]
+        extra = torch.stack([self._extra[k] for k in self.FLAGS + self.TERMS] + [f.sum().double() for f in faults])
         values = torch.cat([self._sums, extra]).tolist()
+        fault_totals = dict(zip(self._faults, values[6 + len(self.FLAGS) + len(self.TERMS) :], strict=True))
         n, ret, length, succ, rsum, steps = values[:6]
         flags = values[6 : 6 + len(self.FLAGS)]
-        terms = values[6 + len(self.FLAGS) :]
+        terms = values[6 + len(self.FLAGS) : 6 + len(self.FLAGS) + len(self.TERMS)]
         self._sums.zero_()
         for value in self._extra.values():
             value.zero_()
@@ -125,6 +134,7 @@ class EpisodeStats:
         }
         out.update({f"{k}_rate": (v / n if n else nan) for k, v in zip(self.FLAGS, flags, strict=True)})
         out.update({k: (v / steps if steps else nan) for k, v in zip(self.TERMS, terms, strict=True)})
+        out.update(fault_totals)
         return out
 
 

@@ -13,6 +13,7 @@ CSV_COLUMNS = (
     "iteration", "env_steps", "wall_s", "steps_per_s", "episodes", "episode_reward", "episode_length",
     "grasp_rate", "lift_align_rate", "stack_rate", "r_dis", "r_lif", "r_ali", "r_sta",
     "actor_loss", "critic_loss", "kl", "clip_fraction", "entropy", "lr", "teacher_share", "val_loss",
+    "physics_resets", "nonfinite_actions", "solver_overflow_worlds",
 )  # fmt: skip
 FROM_RUNNER = {
     "episodes": "episode/episodes",
@@ -26,6 +27,9 @@ FROM_RUNNER = {
     "r_ali": "episode/r_ali",
     "r_sta": "episode/r_sta",
     "steps_per_s": "time/steps_per_s",
+    "physics_resets": "episode/physics_resets",
+    "nonfinite_actions": "episode/nonfinite_actions",
+    "solver_overflow_worlds": "episode/solver_overflow",
 }
 
 
