@@ -6,6 +6,7 @@
 # and the evaluation, come back as one archive, $OUT/runs.tar.gz (or ./gpu_out); it is written once training ends
 # and again after the evaluation, so a call cut short during the evaluation still returns the policies.
 # INIT=NAME=FILE[,NAME=FILE] starts a new run from a policy file's weights (`monopick train --init-policy`).
+# PERTURB="dim mount ..." adds a Table 1 row per held-out image perturbation to the evaluation (`--perturb`).
 # Usage on the device machine:
 #   MINUTES=7 RUNS="pixels=paper-pixels state=paper-state" sh benchmarks/gpu_train.sh
 #   MINUTES=7 RESUME=1 EVAL=1 RUNS="..." sh benchmarks/gpu_train.sh      # the next call
@@ -49,8 +50,10 @@ done
 pack
 if [ "${EVAL:-0}" = 1 ]; then
   # shellcheck disable=SC2086
+  perturb=""
+  for name in ${PERTURB:-}; do perturb="$perturb --perturb $name"; done
   python3 -m monopick.cli eval $policies --episodes 150 --image-size 64 --device cuda --record-failures 0 \
-    --out "$KEEP/eval" --quiet 2>&1 | grep -v "^Module\|^Warp\|^ "
+    $perturb --out "$KEEP/eval" --quiet 2>&1 | grep -v "^Module\|^Warp\|^ "
   pack
   date +%T
 fi

@@ -27,6 +27,8 @@ import numpy as np
 import warp as wp
 from newton import GeoType
 
+from .look import ViewLook, look_albedo, look_focal, look_noise, look_pose
+
 GEO_PLANE = wp.constant(int(GeoType.PLANE))
 GEO_SPHERE = wp.constant(int(GeoType.SPHERE))
 GEO_CAPSULE = wp.constant(int(GeoType.CAPSULE))
@@ -201,6 +203,7 @@ def cull_views(
     camera_pose_in: wp.array(dtype=wp.transform),
     world_slot_start_in: wp.array(dtype=wp.int32),
     slot_sphere_in: wp.array(dtype=wp.vec4),
+    look_in: ViewLook,
     view_slot_out: wp.array2d(dtype=wp.int32),
     view_box_out: wp.array2d(dtype=wp.vec4i),
     view_near_out: wp.array2d(dtype=wp.float32),
@@ -215,6 +218,7 @@ def cull_views(
         camera_pose_in: World-frame camera pose per view [m], shape ``(view_count,)``.
         world_slot_start_in: First slot of each world, CSR offsets, shape ``(view_count + 1,)``.
         slot_sphere_in: Bounding sphere of each slot from :func:`prepare_slots`, shape ``(slot_count,)``.
+        look_in: Per-view zoom and camera-mount offset (:mod:`.look`; empty arrays: none).
         view_slot_out: Potentially visible slots of each view, first ``view_slot_count_out[view]`` entries valid,
             shape ``(view_count, max_slots_per_world)``.
         view_box_out: Inclusive pixel rectangle (x0, y0, x1, y1) each listed slot may cover, same shape.
@@ -223,7 +227,8 @@ def cull_views(
         view_slot_count_out: Number of listed slots per view, shape ``(view_count,)``.
     """
     view = wp.tid()
-    pose = camera_pose_in[view]
+    pose = look_pose(look_in, view, camera_pose_in[view])
+    focal = look_focal(look_in, view, focal_in)
     cam_rot = wp.transform_get_rotation(pose)
     cam_pos = wp.transform_get_translation(pose)
     # Warp mutates only explicitly typed variables inside dynamic loops.
@@ -248,10 +253,10 @@ def cull_views(
             # One pixel of margin absorbs rounding; clamping in float keeps unbounded slopes finite as ints.
             lim_x = float(width_in)
             lim_y = float(height_in)
-            x0 = int(wp.clamp(wp.ceil(cx + focal_in * sx[0]) - 1.0, -1.0, lim_x))
-            x1 = int(wp.clamp(wp.floor(cx + focal_in * sx[1]) + 1.0, -1.0, lim_x))
-            y0 = int(wp.clamp(wp.ceil(cy - focal_in * sy[1]) - 1.0, -1.0, lim_y))
-            y1 = int(wp.clamp(wp.floor(cy - focal_in * sy[0]) + 1.0, -1.0, lim_y))
+            x0 = int(wp.clamp(wp.ceil(cx + focal * sx[0]) - 1.0, -1.0, lim_x))
+            x1 = int(wp.clamp(wp.floor(cx + focal * sx[1]) + 1.0, -1.0, lim_x))
+            y0 = int(wp.clamp(wp.ceil(cy - focal * sy[1]) - 1.0, -1.0, lim_y))
+            y1 = int(wp.clamp(wp.floor(cy - focal * sy[0]) + 1.0, -1.0, lim_y))
             if x1 < 0 or y1 < 0 or x0 >= width_in or y0 >= height_in:
                 continue
             box = wp.vec4i(wp.max(x0, 0), wp.max(y0, 0), wp.min(x1, width_in - 1), wp.min(y1, height_in - 1))
@@ -562,6 +567,7 @@ def render_views(
     shadow_light_fraction_in: float,
     background_in: wp.vec3i,
     srgb_table_in: wp.array(dtype=wp.vec2),
+    look_in: ViewLook,
     rgb_out: wp.array4d(dtype=wp.uint8),
     depth_out: wp.array3d(dtype=wp.float32),
     shape_index_out: wp.array3d(dtype=wp.int32),
@@ -589,6 +595,8 @@ def render_views(
         shadow_light_fraction_in: Fraction of the direct light kept in shadow, in [0, 1] (0 = hard black).
         background_in: sRGB bytes written where the ray hits nothing.
         srgb_table_in: Linear-to-sRGB byte table of :func:`srgb_encode_table`, shape ``(SRGB_LUT_BINS + 1,)``.
+        look_in: Per-view light, zoom, mount offset, per-slot tint and sensor noise (:mod:`.look`; empty arrays:
+            the arguments above, unperturbed).
         rgb_out: sRGB colour bytes, shape ``(view_count, 3, height, width)``, channel-first.
         depth_out: Hit distance along the camera's viewing axis [m], 0 on a miss, shape
             ``(view_count, height, width)``; an empty array skips it.
@@ -602,11 +610,19 @@ def render_views(
     px = pixel[0]
     py = pixel[1]
 
-    pose = camera_pose_in[view]
+    pose = look_pose(look_in, view, camera_pose_in[view])
+    inv_focal = inv_focal_in
+    if look_in.zoom.shape[0] > 0:
+        inv_focal = inv_focal_in / look_in.zoom[view]
+    to_light = to_light_in
+    light_color = light_color_in
+    if look_in.to_light.shape[0] > 0:
+        to_light = look_in.to_light[view]
+        light_color = light_color_in * look_in.light_scale[view]
     # Pixel centres, image row 0 at the top (+Y up in the camera frame).
     dir_cam = wp.vec3(
-        (float(px) + 0.5 - 0.5 * float(width)) * inv_focal_in,
-        (0.5 * float(height) - float(py) - 0.5) * inv_focal_in,
+        (float(px) + 0.5 - 0.5 * float(width)) * inv_focal,
+        (0.5 * float(height) - float(py) - 0.5) * inv_focal,
         -1.0,
     )
     # The unnormalised direction has unit forward component, so 1/|dir| converts ray length to depth.
@@ -645,10 +661,11 @@ def render_views(
             best_t = t
             best = k
 
+    pixel_index = py * width + px
     if best < 0:
-        rgb_out[view, 0, py, px] = wp.uint8(background_in[0])
-        rgb_out[view, 1, py, px] = wp.uint8(background_in[1])
-        rgb_out[view, 2, py, px] = wp.uint8(background_in[2])
+        rgb_out[view, 0, py, px] = look_noise(look_in, view, pixel_index, 0, wp.uint8(background_in[0]))
+        rgb_out[view, 1, py, px] = look_noise(look_in, view, pixel_index, 1, wp.uint8(background_in[1]))
+        rgb_out[view, 2, py, px] = look_noise(look_in, view, pixel_index, 2, wp.uint8(background_in[2]))
         if depth_out.shape[0] > 0:
             depth_out[view, py, px] = 0.0
         if shape_index_out.shape[0] > 0:
@@ -664,7 +681,7 @@ def render_views(
 
     sky_weight = 0.5 * (wp.dot(normal, up_in) + 1.0)
     irradiance = ambient_ground_in + (ambient_sky_in - ambient_ground_in) * sky_weight
-    n_dot_l = wp.dot(normal, to_light_in)
+    n_dot_l = wp.dot(normal, to_light)
     if n_dot_l > 0.0:
         visibility = 1.0
         # Warp short-circuits "and": no shadow ray unless shadows are on.
@@ -673,19 +690,19 @@ def render_views(
             end,
             best,
             hit + normal * SHADOW_OFFSET,
-            to_light_in,
+            to_light,
             slot_sphere_in,
             slot_rot_in,
             slot_size_in,
             slot_type_in,
         ):
             visibility = shadow_light_fraction_in
-        irradiance = irradiance + light_color_in * (n_dot_l * visibility)
+        irradiance = irradiance + light_color * (n_dot_l * visibility)
 
-    color = wp.cw_mul(slot_color_in[best], irradiance)
-    rgb_out[view, 0, py, px] = _linear_to_srgb_byte(color[0], srgb_table_in)
-    rgb_out[view, 1, py, px] = _linear_to_srgb_byte(color[1], srgb_table_in)
-    rgb_out[view, 2, py, px] = _linear_to_srgb_byte(color[2], srgb_table_in)
+    color = wp.cw_mul(look_albedo(look_in, best, slot_color_in[best]), irradiance)
+    for channel in range(3):
+        byte = _linear_to_srgb_byte(color[channel], srgb_table_in)
+        rgb_out[view, channel, py, px] = look_noise(look_in, view, pixel_index, channel, byte)
     if depth_out.shape[0] > 0:
         depth_out[view, py, px] = best_t * forward
     if shape_index_out.shape[0] > 0:

@@ -17,6 +17,7 @@ import numpy as np
 import warp as wp
 from newton.sensors import SensorCamera
 
+from .kernels.look import ViewLook
 from .raycaster import RayCastCamera
 from .scene import SceneSpec
 
@@ -81,10 +82,12 @@ class WarpCamera:
         self.camera = RayCastCamera(model, width=width, height=height, fov_deg=fov_deg, depth=depth, shadows=shadows)
 
     def render(
-        self, state: newton.State, camera_poses: wp.array, rgb_out: wp.array, depth_out: wp.array | None = None
-    ) -> None:
-        """Render every world's view into ``rgb_out`` (N, 3, H, W) uint8 and, if given, ``depth_out`` (N, H, W)."""
-        self.camera.render(state.body_q, camera_poses, rgb_out, depth_out)
+        self, state: newton.State, camera_poses: wp.array, rgb_out: wp.array, depth_out: wp.array | None = None,
+        look: ViewLook | None = None,
+    ) -> None:  # fmt: skip
+        """Render every world's view into ``rgb_out`` (N, 3, H, W) uint8 and, if given, ``depth_out`` (N, H, W);
+        ``look``: per-view perturbations (:mod:`monopick.appearance`)."""
+        self.camera.render(state.body_q, camera_poses, rgb_out, depth_out, look=look)
 
 
 def make_camera(

@@ -12,6 +12,7 @@ import torch
 import warp as wp
 from tqdm import tqdm
 
+from .appearance import PERTURBATIONS
 from .cli_args import in_flag_words, non_negative_int, positive_int
 from .config import EnvConfig
 from .env import PickPlaceEnv
@@ -94,13 +95,15 @@ def run_eval(args: argparse.Namespace) -> list[dict]:
         names = ["expert", *map(str, pretrained_paths()), *names]
     if not names:
         raise ValueError("name at least one --policy, or pass --pretrained")
-    for index, name in enumerate(names):
+    looks = ["none", *(args.perturb or [])]
+    for index, (name, look) in enumerate((name, look) for name in names for look in looks):
         cfg = EnvConfig(
             num_envs=args.num_envs or min(args.episodes, 256),
             device=args.device,
             seed=args.seed,
             image_size=args.image_size or trained_image_size(name) or DEFAULT_IMAGE_SIZE,
             renderer=args.renderer,
+            appearance=look,
         )
         env = PickPlaceEnv(cfg)
         policy = make_policy(name, env, args.seed)
@@ -119,7 +122,8 @@ def run_eval(args: argparse.Namespace) -> list[dict]:
         if video is not None:
             print(f"video: {video.close()}")
         shipped = Path(name).parent == PRETRAINED_DIR
-        rows.append(records.row(f"pretrained/{Path(name).name}" if shipped else name))
+        label = f"pretrained/{Path(name).name}" if shipped else name
+        rows.append(records.row(label if look == "none" else f"{label} [{look}]"))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     table = markdown_table(rows + [dict(r) for r in PAPER_ROWS])
@@ -214,6 +218,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--pretrained", action="store_true", help="evaluate the expert and the shipped state and pixel policies"
     )
     evaluate.add_argument("--episodes", type=positive_int, default=150, help="fresh episodes per policy")
+    evaluate.add_argument(
+        "--perturb",
+        action="append",
+        choices=[name for name in PERTURBATIONS if name != "train"],
+        help="also evaluate each policy under this held-out image perturbation (monopick.appearance); repeatable",
+    )
     evaluate.add_argument(
         "--num-envs", type=positive_int, default=None, help="parallel envs (default: min(episodes, 256))"
     )

@@ -7,6 +7,7 @@ from typing import Any
 
 import warp as wp
 
+from .appearance import PERTURBATIONS
 from .camera import RENDERERS
 from .scene import SceneSpec
 
@@ -27,6 +28,9 @@ class EnvConfig:
     """Side of the square eye-in-hand image [px]."""
     renderer: str = "warp"
     """Camera back end: ``"warp"`` (ours) or ``"newton"`` (Newton's SensorCamera, the reference)."""
+    appearance: str = "none"
+    """Visual randomisation (``"train"``) or a held-out perturbation of the image, drawn per world at every episode
+    start (:data:`monopick.appearance.PERTURBATIONS`); ``"none"``: the benchmark scene. Needs ``renderer="warp"``."""
     fov_deg: float = 75.0
     """Horizontal field of view of the camera [deg]."""
     depth: bool = False
@@ -136,6 +140,11 @@ class EnvConfig:
             )
         if self.renderer not in RENDERERS:
             raise ValueError(f"EnvConfig.renderer must be one of {RENDERERS}, got {self.renderer!r}")
+        looks = ("none", *PERTURBATIONS)
+        if self.appearance not in looks:
+            raise ValueError(f"EnvConfig.appearance must be one of {looks}, got {self.appearance!r}")
+        if self.appearance != "none" and self.renderer != "warp":
+            raise ValueError(f"EnvConfig.appearance={self.appearance!r} needs renderer='warp' (ours)")
         if (self.depth or self.shadows) and self.renderer != "warp":
             raise ValueError("EnvConfig.depth and EnvConfig.shadows need renderer='warp'")
         if len(self.action_scale) != 6 or len(self.reward_weights) != 4:

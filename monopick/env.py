@@ -41,6 +41,7 @@ import torch
 import warp as wp
 
 from .action_check import ActionCheck
+from .appearance import PERTURBATIONS, Appearance
 from .buffers import INFO_KEYS, EnvBuffers
 from .camera import make_camera
 from .config import EnvConfig
@@ -111,6 +112,10 @@ class PickPlaceEnv:
                 cfg.renderer, self.model, cfg.image_size, cfg.image_size, cfg.fov_deg, cfg.depth, cfg.shadows
             )
             self._camera_poses = wp.zeros(n, dtype=wp.transform)
+            self.appearance = None
+            if cfg.appearance != "none":
+                spec = PERTURBATIONS[cfg.appearance]
+                self.appearance = Appearance(self.camera.camera, spec, n, cfg.seed, self.device)
             self._articulations_per_world = self.model.articulation_count // n
             self._articulation_mask = wp.zeros(self.model.articulation_count, dtype=wp.bool)
             self._default_robot_q = wp.array(default_joint_q(cfg.scene), dtype=float)
@@ -139,6 +144,8 @@ class PickPlaceEnv:
             if seed is not None:
                 self.reset_params.seed = int(seed)
                 b.counters["episode_count"].zero_()
+                if self.appearance is not None:
+                    self.appearance.generator.manual_seed(int(seed) * 7 + 3)
             b.done.copy_(mask) if mask is not None else b.done.fill_(True)
             self._reset_done_worlds()
             b.done.fill_(False)
@@ -251,6 +258,8 @@ class PickPlaceEnv:
             outputs=[self._articulation_mask],
         )
         newton.eval_fk(self.model, self.state.joint_q, self.state.joint_qd, self.state, mask=self._articulation_mask)
+        if self.appearance is not None:
+            self.appearance.draw(self.buffers.done)
 
     def _observe(self) -> None:
         self._kinematics()
@@ -274,7 +283,12 @@ class PickPlaceEnv:
 
     def _render(self) -> None:
         views = self.buffers.views
-        self.camera.render(self.state, self._camera_poses, views["obs.rgb"], views.get("obs.depth"))
+        if self.appearance is None:
+            self.camera.render(self.state, self._camera_poses, views["obs.rgb"], views.get("obs.depth"))
+            return
+        self.appearance.next_frame()
+        look = self.appearance.look
+        self.camera.render(self.state, self._camera_poses, views["obs.rgb"], views.get("obs.depth"), look=look)
 
     # ----------------------------------------------------------------------------------------------------------
     # checkpoints

@@ -10,6 +10,7 @@ import numpy as np
 import warp as wp
 
 from monopick.kernels import raycast
+from monopick.kernels.look import ViewLook
 
 _RENDERED_TYPES = (
     newton.GeoType.PLANE,
@@ -200,6 +201,26 @@ class RayCastCamera:
         self._no_depth = wp.empty((0, 0, 0), dtype=wp.float32, device=self.device)
         self._no_index = wp.empty((0, 0, 0), dtype=wp.int32, device=self.device)
         self._no_bodies = wp.empty(0, dtype=wp.transform, device=self.device)
+        self.slot_shapes = slot_shape
+        """Model shape index of each slot (numpy int32): where a ``ViewLook.slot_tint`` entry applies."""
+        self.world_slot_start = world_slot_start
+        """CSR offsets of each world's slots (numpy int32, ``world_count + 1``); global shapes have a slot in
+        every world."""
+        self.to_light = self._to_light
+        """The unperturbed unit vector towards the light, world frame."""
+        self._no_look = self.plain_look()
+
+    def plain_look(self) -> ViewLook:
+        """A :class:`ViewLook` of empty arrays: the unperturbed image (fill its fields to perturb it)."""
+        look = ViewLook()
+        look.to_light = wp.empty(0, dtype=wp.vec3, device=self.device)
+        look.light_scale = wp.empty(0, dtype=float, device=self.device)
+        look.zoom = wp.empty(0, dtype=float, device=self.device)
+        look.mount = wp.empty(0, dtype=wp.transform, device=self.device)
+        look.slot_tint = wp.empty(0, dtype=wp.vec3, device=self.device)
+        look.noise = wp.empty(0, dtype=float, device=self.device)
+        look.seed = 0
+        return look
 
     @classmethod
     def like_sensor_camera(
@@ -303,6 +324,7 @@ class RayCastCamera:
         rgb_out: wp.array,
         depth_out: wp.array | None = None,
         shape_index_out: wp.array | None = None,
+        look: ViewLook | None = None,
     ) -> None:
         """Render the views of worlds 0 .. V-1 into the caller's buffers (no allocation, no host synchronisation);
         V = ``len(camera_poses)``, every world (``world_count``) or fewer.
@@ -319,6 +341,7 @@ class RayCastCamera:
                 with ``depth=True``.
             shape_index_out: Model shape index of the visible surface, ``int32`` of shape ``(V, height, width)``,
                 -1 where nothing is hit.
+            look: per-view appearance perturbations (:mod:`monopick.appearance`); ``None``: none.
 
         Raises:
             TypeError: If an argument is not a warp array or has the wrong dtype.
@@ -357,10 +380,11 @@ class RayCastCamera:
                 outputs=[self._slot_sphere, self._slot_rot, self._slot_size, self._slot_type, self._slot_color],
                 device=self.device,
             )
+        look = look if look is not None else self._no_look
         wp.launch(
             raycast.cull_views,
             dim=n,
-            inputs=[w, h, self.focal_px, camera_poses, self._world_slot_start, self._slot_sphere],
+            inputs=[w, h, self.focal_px, camera_poses, self._world_slot_start, self._slot_sphere, look],
             outputs=[self._view_slot, self._view_box, self._view_near, self._view_slot_count],
             device=self.device,
         )
@@ -394,6 +418,7 @@ class RayCastCamera:
                 self._shadow_light_fraction,
                 self._background,
                 self._srgb_table,
+                look,
             ],
             outputs=[
                 rgb_out,

@@ -1,0 +1,143 @@
+"""Visual randomisation and held-out perturbations of the eye-in-hand image, drawn per world at every episode start
+and applied inside the ray caster's kernels (:mod:`monopick.kernels.look`): light direction and strength, shape
+colour tints, sensor noise, zoom (field of view) and the camera's mount offset.
+
+``EnvConfig(appearance="train")`` randomises all of them mildly, for training. The other names are held out:
+each pushes one aspect outside the training ranges, for ``monopick eval --perturb NAME``. Off by default
+(``"none"``): the benchmark scene renders exactly as without this module. Draws are seeded by the env's seed and
+happen on the device, without a host sync.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+import warp as wp
+
+from .raycaster import RayCastCamera
+
+Range = tuple[float, float]
+
+
+@dataclass(frozen=True)
+class Perturbation:
+    """Uniform ranges of what is drawn per world (``None``: that aspect is left alone). A magnitude range
+    (``tint``, ``mount_*``) is applied with a random sign or direction."""
+
+    light_elevation_deg: Range | None = None
+    """Elevation of the light above the table's plane (azimuth uniform), replacing the camera's light."""
+    light_scale: Range | None = None
+    """Multiplier of the light's radiance (with the camera's direction unless an elevation is drawn too)."""
+    tint: Range | None = None
+    """Relative change of each shape's albedo, per channel."""
+    noise: Range | None = None
+    """Standard deviation of Gaussian noise per sRGB byte."""
+    zoom: Range | None = None
+    """Relative change of the focal length, with a random sign (|1 - zoom|)."""
+    mount_offset_m: Range | None = None
+    """Length of the camera's offset in its own frame, random direction [m]."""
+    mount_angle_deg: Range | None = None
+    """Angle of the camera's rotation about a random axis in its own frame."""
+
+
+PERTURBATIONS: dict[str, Perturbation] = {
+    "train": Perturbation(
+        light_elevation_deg=(45.0, 85.0),
+        light_scale=(0.75, 1.25),
+        tint=(0.0, 0.1),
+        noise=(0.0, 3.0),
+        zoom=(0.0, 0.04),
+        mount_offset_m=(0.0, 0.004),
+        mount_angle_deg=(0.0, 1.0),
+    ),  # fmt: skip
+    "low_sun": Perturbation(light_elevation_deg=(15.0, 30.0)),
+    "dim": Perturbation(light_scale=(0.4, 0.55)),
+    "bright": Perturbation(light_scale=(1.5, 1.8)),
+    "tint": Perturbation(tint=(0.2, 0.3)),
+    "noise": Perturbation(noise=(6.0, 10.0)),
+    "zoom": Perturbation(zoom=(0.08, 0.12)),
+    "mount": Perturbation(mount_offset_m=(0.008, 0.012), mount_angle_deg=(2.0, 3.0)),
+}
+"""``train`` for training; every other entry lies outside its ranges in the aspect it perturbs (held out)."""
+
+
+class Appearance:
+    """The per-world perturbation arrays of ``spec`` for ``camera``'s views, and their draws.
+
+    Args:
+        camera: the env's ray caster (its slots get the tints).
+        spec: what to draw.
+        num_envs: N.
+        seed: seeds every draw.
+        device: the env's torch device.
+    """
+
+    def __init__(self, camera: RayCastCamera, spec: Perturbation, num_envs: int, seed: int, device: torch.device):
+        self.spec, self.n, self.device = spec, num_envs, device
+        self.generator = torch.Generator(device=device).manual_seed(int(seed) * 7 + 3)
+        self.look = camera.plain_look()
+        self.base_to_light = torch.tensor(tuple(camera.to_light), device=device)
+        slot_world = np.repeat(np.arange(camera.world_count), np.diff(camera.world_slot_start))
+        self.slot_world = torch.as_tensor(slot_world, device=device)
+        self.tensors: dict[str, torch.Tensor] = {}
+        zeros = {"to_light": (num_envs, 3), "light_scale": (num_envs,), "zoom": (num_envs,), "mount": (num_envs, 7),
+                 "slot_tint": (len(slot_world), 3), "noise": (num_envs,)}  # fmt: skip
+        wanted = {
+            "to_light": spec.light_elevation_deg or spec.light_scale, "light_scale": spec.light_elevation_deg or
+            spec.light_scale, "zoom": spec.zoom, "mount": spec.mount_offset_m or spec.mount_angle_deg,
+            "slot_tint": spec.tint, "noise": spec.noise,
+        }  # fmt: skip
+        dtypes = {"to_light": wp.vec3, "mount": wp.transform, "slot_tint": wp.vec3}
+        for name, shape in zeros.items():
+            if wanted[name] is not None:
+                self.tensors[name] = torch.zeros(shape, device=device)
+                setattr(self.look, name, wp.from_torch(self.tensors[name], dtype=dtypes.get(name, wp.float32)))
+        self.draw(torch.ones(num_envs, dtype=torch.bool, device=device))
+
+    def _uniform(self, bounds: Range, *shape: int) -> torch.Tensor:
+        lo, hi = bounds
+        return lo + (hi - lo) * torch.rand(*shape, generator=self.generator, device=self.device)
+
+    def _sign(self, *shape: int) -> torch.Tensor:
+        return torch.randint(0, 2, shape, generator=self.generator, device=self.device) * 2.0 - 1.0
+
+    def _direction(self, n: int) -> torch.Tensor:
+        v = torch.randn(n, 3, generator=self.generator, device=self.device)
+        return v / v.norm(dim=1, keepdim=True).clamp_min(1e-9)
+
+    def draw(self, worlds: torch.Tensor) -> None:
+        """Draw new values for the worlds in ``worlds`` bool (N,) (the others keep theirs)."""
+        s, n, t = self.spec, self.n, self.tensors
+        new: dict[str, torch.Tensor] = {}
+        if "to_light" in t:
+            if s.light_elevation_deg is not None:
+                elevation = torch.deg2rad(self._uniform(s.light_elevation_deg, n))
+                azimuth = 2.0 * math.pi * torch.rand(n, generator=self.generator, device=self.device)
+                new["to_light"] = torch.stack((elevation.cos() * azimuth.cos(), elevation.cos() * azimuth.sin(),
+                                               elevation.sin()), dim=1)  # fmt: skip
+            else:
+                new["to_light"] = self.base_to_light.expand(n, 3)
+            scale = self._uniform(s.light_scale, n) if s.light_scale is not None else torch.ones(n, device=self.device)
+            new["light_scale"] = scale
+        if "zoom" in t:
+            new["zoom"] = 1.0 + self._sign(n) * self._uniform(s.zoom, n)
+        if "mount" in t:
+            offset = self._direction(n) * self._uniform(s.mount_offset_m or (0.0, 0.0), n)[:, None]
+            half = 0.5 * torch.deg2rad(self._uniform(s.mount_angle_deg or (0.0, 0.0), n))
+            quat = torch.cat((self._direction(n) * half.sin()[:, None], half.cos()[:, None]), dim=1)
+            new["mount"] = torch.cat((offset, quat), dim=1)
+        if "noise" in t:
+            new["noise"] = self._uniform(s.noise, n)
+        for name, value in new.items():
+            t[name].copy_(torch.where(worlds[:, None] if t[name].ndim == 2 else worlds, value.to(self.device), t[name]))
+        if "slot_tint" in t:
+            slots = len(self.slot_world)
+            tint = 1.0 + self._sign(slots, 3) * self._uniform(s.tint, slots, 3)
+            t["slot_tint"].copy_(torch.where(worlds[self.slot_world][:, None], tint, t["slot_tint"]))
+
+    def next_frame(self) -> None:
+        """New sensor noise for the next render."""
+        self.look.seed = (self.look.seed + 1) % (1 << 30)

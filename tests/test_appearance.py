@@ -1,0 +1,143 @@
+"""Image perturbations (monopick.appearance, kernels/look.py): each aspect against a reference rendering without it,
+the held-out ranges outside the training ones, and the draws seeded and per world."""
+
+import math
+
+import pytest
+import torch
+import warp as wp
+
+from monopick import EnvConfig, PickPlaceEnv
+from monopick.appearance import PERTURBATIONS, Perturbation
+from monopick.camera import look_at
+from monopick.raycaster import RayCastCamera
+
+N, SIZE = 3, 48
+
+
+@pytest.fixture(scope="module")
+def scene():
+    env = PickPlaceEnv(EnvConfig(num_envs=N, device="cpu", image_size=SIZE, seed=int(torch.randint(0, 999, ()))))
+    env.reset()
+    white = wp.to_torch(env.state.body_q).view(N, -1, 7)[:, env.index.white, :3]
+    poses = [list(look_at((x + 0.05, y - 0.04, z + 0.35), (x, y, z))) for x, y, z in white.tolist()]
+    return env.model, env.state.body_q, wp.array(poses, dtype=wp.transform)
+
+
+def render(camera: RayCastCamera, body_q, poses, look=None) -> torch.Tensor:
+    rgb = torch.zeros(N, 3, SIZE, SIZE, dtype=torch.uint8)
+    camera.render(body_q, poses, wp.from_torch(rgb), look=look)
+    return rgb.to(torch.int32)
+
+
+def off_fraction(a: torch.Tensor, b: torch.Tensor) -> float:
+    return float(((a - b).abs().amax(1) > 1).float().mean())
+
+
+def test_an_empty_look_and_neutral_values_render_the_plain_image(scene):
+    model, body_q, poses = scene
+    camera = RayCastCamera(model, SIZE, SIZE, 75.0)
+    plain = render(camera, body_q, poses)
+    assert torch.equal(render(camera, body_q, poses, camera.plain_look()), plain)
+    look = camera.plain_look()
+    look.to_light = wp.array([camera.to_light] * N, dtype=wp.vec3)
+    look.light_scale = wp.ones(N, dtype=float)
+    look.slot_tint = wp.array([(1.0, 1.0, 1.0)] * camera.slot_count, dtype=wp.vec3)
+    look.noise = wp.zeros(N, dtype=float)
+    assert torch.equal(render(camera, body_q, poses, look), plain)
+
+
+def test_zoom_equals_a_camera_of_the_narrower_field_of_view(scene, rng):
+    model, body_q, poses = scene
+    zoom = float(rng.uniform(1.05, 1.3))
+    look = RayCastCamera(model, SIZE, SIZE, 75.0).plain_look()
+    look.zoom = wp.full(N, zoom, dtype=float)
+    zoomed = render(RayCastCamera(model, SIZE, SIZE, 75.0), body_q, poses, look)
+    narrow = 2.0 * math.degrees(math.atan(math.tan(math.radians(37.5)) / zoom))
+    reference = render(RayCastCamera(model, SIZE, SIZE, narrow), body_q, poses)
+    assert off_fraction(zoomed, reference) < 0.005
+    assert off_fraction(zoomed, render(RayCastCamera(model, SIZE, SIZE, 75.0), body_q, poses)) > 0.05
+
+
+def test_a_mount_offset_equals_moving_the_camera_poses(scene, rng):
+    model, body_q, poses = scene
+    camera = RayCastCamera(model, SIZE, SIZE, 75.0)
+    axis = rng.normal(size=3)
+    axis /= (axis**2).sum() ** 0.5
+    angle = math.radians(rng.uniform(2.0, 5.0))
+    offset = wp.transform(wp.vec3(*rng.uniform(-0.02, 0.02, size=3)), wp.quat_from_axis_angle(wp.vec3(*axis), angle))
+    look = camera.plain_look()
+    look.mount = wp.array([offset] * N, dtype=wp.transform)
+    moved = wp.array([wp.transform_multiply(wp.transform(*p), offset) for p in poses.numpy()], dtype=wp.transform)
+    got = render(camera, body_q, poses, look)
+    assert off_fraction(got, render(camera, body_q, moved)) < 0.005
+    assert off_fraction(got, render(camera, body_q, poses)) > 0.02
+
+
+def test_noise_has_the_asked_spread_and_follows_its_seed(scene, rng):
+    model, body_q, poses = scene
+    camera = RayCastCamera(model, SIZE, SIZE, 75.0)
+    plain = render(camera, body_q, poses)
+    sigma = float(rng.uniform(3.0, 8.0))
+    look = camera.plain_look()
+    look.noise = wp.full(N, sigma, dtype=float)
+    look.seed = int(rng.integers(1 << 20))
+    first = render(camera, body_q, poses, look)
+    unclipped = (plain > 3 * sigma) & (plain < 255 - 3 * sigma)
+    diff = (first - plain)[unclipped].double()
+    assert abs(diff.std().item() - sigma) < 0.15 * sigma and abs(diff.mean().item()) < 0.2
+    assert torch.equal(render(camera, body_q, poses, look), first)
+    look.seed += 1
+    assert not torch.equal(render(camera, body_q, poses, look), first)
+
+
+def test_a_tint_changes_only_the_pixels_of_its_shape(scene):
+    model, body_q, poses = scene
+    camera = RayCastCamera(model, SIZE, SIZE, 75.0)
+    shape_index = torch.full((N, SIZE, SIZE), -2, dtype=torch.int32)
+    rgb = torch.zeros(N, 3, SIZE, SIZE, dtype=torch.uint8)
+    camera.render(body_q, poses, wp.from_torch(rgb), shape_index_out=wp.from_torch(shape_index))
+    shown, counts = torch.unique(shape_index[0][shape_index[0] >= 0], return_counts=True)
+    shape = int(shown[counts.argmax()])  # the shape covering most of world 0's view
+    tint = [(1.0, 1.0, 1.0)] * camera.slot_count
+    slots = [k for k, s in enumerate(camera.slot_shapes) if s == shape]
+    for k in slots:
+        tint[k] = (0.5, 1.2, 0.8)
+    look = camera.plain_look()
+    look.slot_tint = wp.array(tint, dtype=wp.vec3)
+    changed = (render(camera, body_q, poses, look) != rgb.to(torch.int32)).any(1)
+    assert changed[0][shape_index[0] == shape].float().mean() > 0.9
+    assert not changed[shape_index != shape].any()
+
+
+def test_held_out_perturbations_lie_outside_the_training_ranges():
+    train = PERTURBATIONS["train"]
+    for name, spec in PERTURBATIONS.items():
+        if name == "train":
+            continue
+        aspects = [f for f in Perturbation.__dataclass_fields__ if getattr(spec, f) is not None]
+        assert aspects, name
+        for field in aspects:
+            lo, hi = getattr(spec, field)
+            train_lo, train_hi = getattr(train, field)
+            assert hi < train_lo or lo > train_hi, (name, field)
+
+
+def test_env_draws_per_world_seeded_and_anew_at_each_reset():
+    def first_images(seed: int) -> torch.Tensor:
+        env = PickPlaceEnv(EnvConfig(num_envs=N, device="cpu", image_size=32, seed=seed, appearance="train"))
+        return env.reset()["rgb"].clone(), env
+
+    a, env = first_images(5)
+    b, _ = first_images(5)
+    assert torch.equal(a, b)
+    plain = PickPlaceEnv(EnvConfig(num_envs=N, device="cpu", image_size=32, seed=5)).reset()["rgb"]
+    assert (a != plain).flatten(1).any(1).all()  # every world perturbed
+    light = env.appearance.tensors["to_light"].clone()
+    mask = torch.tensor([True] + [False] * (N - 1))
+    env.reset(mask=mask)
+    after = env.appearance.tensors["to_light"]
+    assert not torch.equal(after[0], light[0]) and torch.equal(after[1:], light[1:])
+    for bad, message in (({"appearance": "fog"}, "appearance"), ({"appearance": "dim", "renderer": "newton"}, "warp")):
+        with pytest.raises(ValueError, match=message):
+            EnvConfig(**bad).validate()
