@@ -45,7 +45,7 @@ class Perturbation:
 
 PERTURBATIONS: dict[str, Perturbation] = {
     "train": Perturbation(
-        light_elevation_deg=(45.0, 85.0),
+        light_elevation_deg=(30.0, 75.0),
         light_scale=(0.75, 1.25),
         tint=(0.0, 0.1),
         noise=(0.0, 3.0),
@@ -53,7 +53,7 @@ PERTURBATIONS: dict[str, Perturbation] = {
         mount_offset_m=(0.0, 0.004),
         mount_angle_deg=(0.0, 1.0),
     ),  # fmt: skip
-    "low_sun": Perturbation(light_elevation_deg=(15.0, 30.0)),
+    "low_sun": Perturbation(light_elevation_deg=(10.0, 22.0)),
     "dim": Perturbation(light_scale=(0.4, 0.55)),
     "bright": Perturbation(light_scale=(1.5, 1.8)),
     "tint": Perturbation(tint=(0.2, 0.3)),
@@ -61,7 +61,8 @@ PERTURBATIONS: dict[str, Perturbation] = {
     "zoom": Perturbation(zoom=(0.08, 0.12)),
     "mount": Perturbation(mount_offset_m=(0.008, 0.012), mount_angle_deg=(2.0, 3.0)),
 }
-"""``train`` for training; every other entry lies outside its ranges in the aspect it perturbs (held out)."""
+"""``train`` for training (its light elevations include the benchmark scene's 35 deg); every other entry lies
+outside its ranges in the aspect it perturbs (held out)."""
 
 
 class Appearance:

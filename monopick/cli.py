@@ -121,7 +121,7 @@ def run_eval(args: argparse.Namespace) -> list[dict]:
         records = run_episodes(env, policy, args.episodes, on_step=on_step, progress=not args.quiet)
         if video is not None:
             print(f"video: {video.close()}")
-        shipped = Path(name).parent == PRETRAINED_DIR
+        shipped = Path(name).resolve().parent == PRETRAINED_DIR.resolve()
         label = f"pretrained/{Path(name).name}" if shipped else name
         rows.append(records.row(label if look == "none" else f"{label} [{look}]"))
     out = Path(args.out)
