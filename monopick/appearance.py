@@ -76,7 +76,9 @@ class Appearance:
         device: the env's torch device.
     """
 
-    def __init__(self, camera: RayCastCamera, spec: Perturbation, num_envs: int, seed: int, device: torch.device):
+    def __init__(
+        self, camera: RayCastCamera, spec: Perturbation, num_envs: int, seed: int, device: torch.device
+    ) -> None:
         self.spec, self.n, self.device = spec, num_envs, device
         self.generator = torch.Generator(device=device).manual_seed(int(seed) * 7 + 3)
         self.look = camera.plain_look()
@@ -84,16 +86,17 @@ class Appearance:
         slot_world = np.repeat(np.arange(camera.world_count), np.diff(camera.world_slot_start))
         self.slot_world = torch.as_tensor(slot_world, device=device)
         self.tensors: dict[str, torch.Tensor] = {}
-        zeros = {"to_light": (num_envs, 3), "light_scale": (num_envs,), "zoom": (num_envs,), "mount": (num_envs, 7),
-                 "slot_tint": (len(slot_world), 3), "noise": (num_envs,)}  # fmt: skip
-        wanted = {
-            "to_light": spec.light_elevation_deg or spec.light_scale, "light_scale": spec.light_elevation_deg or
-            spec.light_scale, "zoom": spec.zoom, "mount": spec.mount_offset_m or spec.mount_angle_deg,
-            "slot_tint": spec.tint, "noise": spec.noise,
+        light = spec.light_elevation_deg or spec.light_scale
+        mount = spec.mount_offset_m or spec.mount_angle_deg
+        # ViewLook field -> (shape, drawn?): an aspect the spec leaves alone keeps its empty array (off)
+        fields = {
+            "to_light": ((num_envs, 3), light), "light_scale": ((num_envs,), light), "zoom": ((num_envs,), spec.zoom),
+            "mount": ((num_envs, 7), mount), "slot_tint": ((len(slot_world), 3), spec.tint),
+            "noise": ((num_envs,), spec.noise),
         }  # fmt: skip
         dtypes = {"to_light": wp.vec3, "mount": wp.transform, "slot_tint": wp.vec3}
-        for name, shape in zeros.items():
-            if wanted[name] is not None:
+        for name, (shape, drawn) in fields.items():
+            if drawn is not None:
                 self.tensors[name] = torch.zeros(shape, device=device)
                 setattr(self.look, name, wp.from_torch(self.tensors[name], dtype=dtypes.get(name, wp.float32)))
         self.draw(torch.ones(num_envs, dtype=torch.bool, device=device))
