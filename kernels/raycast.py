@@ -529,6 +529,21 @@ def _occluded(
 
 
 @wp.func
+def pixel_ray_direction(pose: wp.transform, px: int, py: int, width: int, height: int, inv_focal: float) -> wp.vec4:
+    """Unit world direction of the ray through pixel centre ``(px, py)`` (xyz) and ``1 / |dir_camera|`` (w): the
+    factor that turns ray length into depth along the viewing axis. Image row 0 is at the top (+Y up in the camera
+    frame); the unnormalised direction has unit forward component, so ``1 / |dir|`` converts ray length to depth."""
+    dir_cam = wp.vec3(
+        (float(px) + 0.5 - 0.5 * float(width)) * inv_focal,
+        (0.5 * float(height) - float(py) - 0.5) * inv_focal,
+        -1.0,
+    )
+    forward = 1.0 / wp.length(dir_cam)
+    d = wp.quat_rotate(wp.transform_get_rotation(pose), dir_cam * forward)
+    return wp.vec4(d[0], d[1], d[2], forward)
+
+
+@wp.func
 def _tiled_pixel(index: int, width: int, tile_width: int, tile_height: int) -> wp.vec2i:
     """Pixel ``(x, y)`` of the ``index``-th thread of a view when the image is walked tile by tile, each tile of
     ``tile_width x tile_height`` pixels row by row, tiles row by row; both sides must divide the image's."""
@@ -619,15 +634,9 @@ def render_views(
     if look_in.to_light.shape[0] > 0:
         to_light = look_in.to_light[view]
         light_color = light_color_in * look_in.light_scale[view]
-    # Pixel centres, image row 0 at the top (+Y up in the camera frame).
-    dir_cam = wp.vec3(
-        (float(px) + 0.5 - 0.5 * float(width)) * inv_focal,
-        (0.5 * float(height) - float(py) - 0.5) * inv_focal,
-        -1.0,
-    )
-    # The unnormalised direction has unit forward component, so 1/|dir| converts ray length to depth.
-    forward = 1.0 / wp.length(dir_cam)
-    ray_d = wp.quat_rotate(wp.transform_get_rotation(pose), dir_cam * forward)
+    ray = pixel_ray_direction(pose, px, py, width, height, inv_focal)
+    ray_d = wp.vec3(ray[0], ray[1], ray[2])
+    forward = ray[3]
     ray_o = wp.transform_get_translation(pose)
 
     start = world_slot_start_in[view]

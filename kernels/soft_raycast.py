@@ -48,6 +48,7 @@ from .raycast import (
     _bounding_radius,
     _hit_shape,
     _shape_normal,
+    pixel_ray_direction,
 )
 
 LAYERS = wp.constant(5)
@@ -152,20 +153,6 @@ def pixel_gap(geo_type: int, size: wp.vec3, pose: wp.transform, o: wp.vec3, d: w
     """``sdf(o + t d) / t``: the shape's distance from the ray's point at ``t`` over the ray length there, which
     times ``focal / forward`` is pixels; quasi-convex in ``t`` (the sdf of a convex shape is convex along a line)."""
     return shape_sdf(geo_type, size, to_shape(pose, o + d * t)) / t
-
-
-@wp.func
-def pixel_ray_direction(pose: wp.transform, px: int, py: int, width: int, height: int, inv_focal: float) -> wp.vec4:
-    """Unit world direction of the ray through pixel centre ``(px, py)`` (xyz) and ``1 / |dir_camera|`` (w): the
-    factor that turns ray length into depth along the viewing axis."""
-    dir_cam = wp.vec3(
-        (float(px) + 0.5 - 0.5 * float(width)) * inv_focal,
-        (0.5 * float(height) - float(py) - 0.5) * inv_focal,
-        -1.0,
-    )
-    forward = 1.0 / wp.length(dir_cam)
-    d = wp.quat_rotate(wp.transform_get_rotation(pose), dir_cam * forward)
-    return wp.vec4(d[0], d[1], d[2], forward)
 
 
 @wp.func
