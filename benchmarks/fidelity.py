@@ -26,6 +26,7 @@ import warp as wp
 
 from benchmarks.common import report
 from monopick import EnvConfig, PickPlaceEnv
+from monopick.config import resolve_device
 from monopick.evaluate import run_episodes
 from monopick.expert import ScriptedExpert
 
@@ -113,7 +114,7 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=7)
     parser.add_argument("--only", nargs="+", choices=list(SETTINGS), default=None, help="a subset of the settings")
     args = parser.parse_args()
-    args.device = args.device or ("cuda:0" if wp.is_cuda_available() else "cpu")
+    args.device = resolve_device(args.device)
     wp.config.quiet = True
     wp.config.log_level = wp.LOG_WARNING
     keep = {"reference", *(args.only or SETTINGS)}

@@ -17,6 +17,7 @@ import warp as wp
 from benchmarks.common import median_seconds, report
 from monopick import EnvConfig, PickPlaceEnv
 from monopick.camera import look_at
+from monopick.config import resolve_device
 from monopick.diff.camera import SoftCamera, to_srgb
 from monopick.kernels import soft_raycast
 
@@ -73,7 +74,7 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=3, help="renders per timed repeat")
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
-    args.device = args.device or ("cuda:0" if wp.is_cuda_available() else "cpu")
+    args.device = resolve_device(args.device)
     wp.config.quiet = True
     wp.config.log_level = wp.LOG_WARNING
     rows = [measure(n, size, args) for n in args.num_envs for size in args.sizes]

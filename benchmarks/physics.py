@@ -15,6 +15,7 @@ import time
 import warp as wp
 
 from benchmarks.common import median_seconds, report
+from monopick.config import resolve_device
 from monopick.physics import make_solver
 from monopick.scene import build_scene
 
@@ -23,7 +24,7 @@ DT = 1.0 / 120.0
 
 
 def measure(backend: str, num_envs: int, args: argparse.Namespace) -> dict:
-    device = wp.get_device(args.device or ("cuda:0" if wp.get_cuda_device_count() else "cpu"))
+    device = wp.get_device(resolve_device(args.device))
     with wp.ScopedDevice(device):
         start = time.perf_counter()
         model, _ = build_scene(num_envs, device=device)

@@ -24,6 +24,7 @@ from newton.sensors import SensorCamera
 from benchmarks.common import median_seconds
 from kernels import raycast
 from monopick.camera import look_at
+from monopick.config import resolve_device
 from monopick.raycaster import RayCastCamera, tile_divides
 
 
@@ -272,7 +273,7 @@ def main() -> None:
     wp.config.quiet = True
     if args.fast_math:
         wp.set_module_options({"fast_math": True}, module=raycast)
-    device = wp.get_device(args.device or ("cuda:0" if wp.get_cuda_device_count() > 0 else "cpu"))
+    device = wp.get_device(resolve_device(args.device))
     if args.kernel_times and not device.is_cuda:
         raise SystemExit(f"--kernel-times needs a CUDA device (CUDA activity timing); got {device}")
     rows = []

@@ -26,6 +26,7 @@ import warp as wp
 
 from benchmarks.common import report
 from monopick import EnvConfig, PickPlaceEnv
+from monopick.config import resolve_device
 from monopick.policy import make_policy, trained_image_size
 
 OVERFLOWS = {
@@ -89,7 +90,7 @@ def main() -> None:
     parser.add_argument("--image-size", type=int, default=None, help="default: the policy's, else 64")
     parser.add_argument("--seed", type=int, default=11)
     args = parser.parse_args()
-    args.device = args.device or ("cuda:0" if wp.is_cuda_available() else "cpu")
+    args.device = resolve_device(args.device)
     args.num_envs = args.num_envs or (4096 if args.device.startswith("cuda") else 32)
     wp.config.quiet = True
     wp.config.log_level = wp.LOG_WARNING

@@ -14,6 +14,13 @@ from .scene import SceneSpec
 MAX_IMAGE_SIZE = 1024
 
 
+def resolve_device(device: str | None) -> str:
+    """``device``, or where there is none named, the first GPU if there is one, else the CPU."""
+    if device is None:
+        return "cuda:0" if wp.get_cuda_device_count() > 0 else "cpu"
+    return device
+
+
 @dataclass
 class EnvConfig:
     """Everything that defines a :class:`monopick.PickPlaceEnv`. Lengths in m, angles in rad, times in s."""
@@ -101,9 +108,7 @@ class EnvConfig:
 
     def resolved_device(self) -> str:
         """The device string after resolving ``None``."""
-        if self.device is None:
-            return "cuda:0" if wp.get_cuda_device_count() > 0 else "cpu"
-        return self.device
+        return resolve_device(self.device)
 
     def validate(self) -> None:
         """Raise ``TypeError`` / ``ValueError`` naming the first field that cannot work."""

@@ -22,6 +22,7 @@ import torch
 import warp as wp
 
 from .cli_args import in_flag_words, positive_int
+from .config import resolve_device
 from .diff.search import Problem, SearchResult, evolution_strategy, gradient_descent
 
 DEMOS: dict[str, dict] = {
@@ -62,7 +63,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> dict:
     """Both methods on one draw of the demo's problem; writes the outputs and returns the summary."""
-    device = args.device or ("cuda:0" if wp.is_cuda_available() else "cpu")
+    device = resolve_device(args.device)
     settings = DEMOS[args.demo]
     iterations = args.iterations or settings["iterations"]
     out = Path(args.out or f"runs/grad_{args.demo}")
