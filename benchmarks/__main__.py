@@ -64,11 +64,9 @@ def _metadata() -> dict:
 
 
 def _plot(results: list[dict], path: Path) -> None:
-    import matplotlib
+    from monopick.plots import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     fig, (rate_ax, cost_ax) = plt.subplots(1, 2, figsize=(10, 4))
     series: dict[str, list[tuple[int, float]]] = {}
     for row in results:

@@ -92,9 +92,9 @@ def run(args: argparse.Namespace) -> dict:
 def _figures(demo: str, problem: Problem, figure: dict, gradient: SearchResult, search: SearchResult,
              out: Path) -> list[str]:  # fmt: skip
     try:
-        from .plots import _pyplot
+        from .plots import pyplot
 
-        plt = _pyplot()
+        plt = pyplot()
     except ImportError:
         print("monopick grad-demo: matplotlib is not installed (pip install monopick[train]): no figures")
         return []

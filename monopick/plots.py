@@ -65,7 +65,7 @@ def plot_run(folder: Path) -> list[Path]:
     A DAgger run has no critic loss: its right panel shows its schedules, the teacher's share of control and the
     learning rate as a fraction of its first value.
     """
-    plt = _pyplot()
+    plt = pyplot()
     steps, columns = read_metrics(folder)
     if not steps:
         return []
@@ -118,7 +118,7 @@ def plot_run(folder: Path) -> list[Path]:
 
 def compare_runs(folders: list[Path], out: Path, metrics: tuple[str, ...] = ("stack_rate", "actor_loss")) -> Path:
     """One panel per metric, one curve per run folder (labelled with the folder's name), against env steps."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, axes = plt.subplots(1, len(metrics), figsize=(4.2 * len(metrics), 3.4), squeeze=False)
     for folder in folders:
         steps, columns = read_metrics(folder)
@@ -140,7 +140,8 @@ def compare_runs(folders: list[Path], out: Path, metrics: tuple[str, ...] = ("st
     return out
 
 
-def _pyplot():
+def pyplot():
+    """``matplotlib.pyplot`` on the file-only Agg back end (no display needed); ImportError without matplotlib."""
     import matplotlib
 
     matplotlib.use("Agg")
