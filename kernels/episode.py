@@ -8,8 +8,9 @@ Phase flags (sticky within an episode; ``S_a``/``S_b`` cube sides, ``z_t`` table
 - **lifted_aligned**: held at some step while centred over the purple cube (xy error < ``stack_xy_tol``) with its
   bottom between ``stack_z_tol`` below and ``align_z_band`` above the purple cube's top.
 - **stacked**: the stack pose of Algorithm 3 (xy error < ``stack_xy_tol``, height error < ``stack_z_tol``) is
-  reached with the gripper let go (``D_ae > release_distance``) and the purple cube still resting on the table.
-  The episode terminates on that step.
+  reached with the gripper let go (``D_ae > release_distance``) and the purple cube still resting on the table;
+  with ``settle_steps`` k >= 1 that must hold, the white cube slower than ``settle_speed``, for k steps in a row
+  (a settled stack, not a cube tossed through the band). The episode terminates on that step.
 
 A world is unhealthy when any of its body poses is not finite or a body moves faster than ``max_body_speed``;
 it is truncated and counted in ``physics_resets``.
@@ -39,6 +40,9 @@ class EpisodeParams:
     max_steps: int
     success_bonus_rate: float
     """Paid on a successful step, per step left before the time limit (0: the paper's reward alone)."""
+    settle_steps: int
+    """Steps in a row a stack must hold (0 or 1: the step that reaches it)."""
+    settle_speed: float
 
 
 @wp.struct
@@ -56,6 +60,10 @@ class EpisodeCounters:
     """Episodes begun in this world (it numbers the reset's random stream)."""
     physics_resets: wp.array(dtype=wp.int32)
     """Episodes of this world ended by blown-up physics, over the env's life."""
+    start_grasped: wp.array(dtype=wp.bool)
+    """The current episode began with the white cube in the gripper."""
+    settled_steps: wp.array(dtype=wp.int32)
+    """Steps in a row the stack has held (with ``settle_steps``)."""
 
 
 @wp.struct
@@ -72,6 +80,7 @@ class StepReport:
     grasped: wp.array(dtype=wp.bool)
     lifted_aligned: wp.array(dtype=wp.bool)
     stacked: wp.array(dtype=wp.bool)
+    start_grasped: wp.array(dtype=wp.bool)
     final_state: wp.array2d(dtype=float)
     """(N, STATE_DIM) privileged state after this step's physics, before any reset."""
 
@@ -82,6 +91,7 @@ def update_episodes(
     body_qd_in: wp.array(dtype=wp.spatial_vector),
     joint_q_in: wp.array(dtype=float),
     layout: WorldLayout,
+    grasping_in: wp.array(dtype=wp.bool),
     reward_params: RewardParams,
     params: EpisodeParams,
     reward_inout: wp.array(dtype=float),
@@ -120,6 +130,13 @@ def update_episodes(
     success = stack_pose_reached(p_a, p_b, rp) and d_ae > params.release_distance and purple_on_table
 
     c = counters_inout
+    if params.settle_steps > 0:
+        white_speed = wp.length(wp.spatial_top(body_qd_in[base + layout.white_body]))
+        settled = int(0)
+        if success and white_speed < params.settle_speed:
+            settled = c.settled_steps[world] + 1
+        c.settled_steps[world] = settled
+        success = settled >= params.settle_steps
     grasped = c.grasped[world] or held
     lifted_aligned = c.lifted_aligned[world] or (held and aligned)
     stacked = c.stacked[world] or success
@@ -149,4 +166,5 @@ def update_episodes(
     r.grasped[world] = grasped
     r.lifted_aligned[world] = lifted_aligned
     r.stacked[world] = stacked
-    write_state(world, body_q_in, joint_q_in, layout, r.final_state)
+    r.start_grasped[world] = c.start_grasped[world]
+    write_state(world, body_q_in, joint_q_in, layout, grasping_in[world], r.final_state)

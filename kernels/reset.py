@@ -4,6 +4,9 @@ Cube placement follows the authors' task: each cube's centre is uniform in a squ
 the table centre, its yaw uniform in ``[-yaw_range, yaw_range]``; the white cube is resampled until its xy distance
 to the purple cube is at least ``min_separation`` (a bounded loop; the last draw is pushed out to that distance along
 the line between the cubes if every draw failed). The arm returns to its default pose plus optional uniform noise.
+A share ``grasped_starts`` of the episodes begins with the white cube in the closed gripper: the reset kernel
+closes the fingers to the cube's side and :func:`place_in_gripper`, after forward kinematics, puts the cube between
+them.
 
 Randomness: every (world, episode) pair gets its own Philox stream, ``wp.rand_init(seed, world + N * episode)``, so
 a run is reproducible from its seed whatever order the worlds finish in.
@@ -28,6 +31,7 @@ class ResetParams:
     white_size: float
     purple_size: float
     joint_noise: float
+    grasped_starts: float
     seed: int
 
 
@@ -120,12 +124,51 @@ def reset_worlds(
         wp.randf(rng, -params.yaw_range, params.yaw_range),
         joint_q_out,
     )
+    start_grasped = False
+    if params.grasped_starts > 0.0:  # drawn last: the draws above are those of a run without grasped starts
+        start_grasped = wp.randf(rng) < params.grasped_starts
+    if start_grasped:
+        for finger in range(2):
+            coord = coord0 + layout.finger_left
+            if finger == 1:
+                coord = coord0 + layout.finger_right
+            joint_q_out[coord] = 0.5 * params.white_size
+            joint_target_q_out[coord] = 0.0
+    c.start_grasped[world] = start_grasped
+    c.settled_steps[world] = 0
 
     c.steps[world] = 0
     c.return_sum[world] = 0.0
     c.grasped[world] = False
     c.lifted_aligned[world] = False
     c.stacked[world] = False
+
+
+@wp.kernel
+def place_in_gripper(
+    done_in: wp.array(dtype=wp.bool),
+    layout: WorldLayout,
+    counters_in: EpisodeCounters,
+    joint_q_out: wp.array(dtype=float),
+    body_q_out: wp.array(dtype=wp.transform),
+    body_qd_out: wp.array(dtype=wp.spatial_vector),
+):
+    """For the worlds just reset with a grasped start: the white cube's free joint and body at the grip site's pose
+    (its faces square to the fingers), at rest. Runs after forward kinematics has placed the hand."""
+    world = wp.tid()
+    if not (done_in[world] and counters_in.start_grasped[world]):
+        return
+    base = world * layout.bodies_per_world
+    grip = body_q_out[base + layout.grip_body]
+    p = wp.transform_get_translation(grip)
+    q = wp.transform_get_rotation(grip)
+    coord = world * layout.coords_per_world + layout.white_coord
+    for i in range(3):
+        joint_q_out[coord + i] = p[i]
+    for i in range(4):
+        joint_q_out[coord + 3 + i] = q[i]
+    body_q_out[base + layout.white_body] = grip
+    body_qd_out[base + layout.white_body] = wp.spatial_vector()
 
 
 @wp.kernel

@@ -1,4 +1,6 @@
-"""The paper's reward (Algorithm 3) as a Warp kernel, one thread per world.
+"""The rewards as a Warp kernel, one thread per world: the paper's (Algorithm 3, ``EnvConfig.reward="paper"``) and a
+staged one (``"staged"``, :func:`staged_reward`, docs/rewards.md). The paper's four terms are computed and reported
+(``info["r_dis"]`` ...) under either.
 
 Points (world = robot-base frame, metres): ``a`` white-cube centre, ``b`` purple-cube centre, ``c`` and ``d`` the two
 finger tips, ``e`` the grip-site centre (CPE). ``S_a`` and ``S_b`` are the cube sides, ``z_t`` the table-top height.
@@ -36,17 +38,49 @@ class RewardParams:
     w_lif: float
     w_ali: float
     w_sta: float
+    grasp_distance: float
+    """Grasping: the white-cube centre is at most this far from the grip site [m] ..."""
+    finger_open: float
+    """... and the fingers (each 0 .. finger_open [m]) are closed on it."""
+    kind: int
+    """Index of the reward in :data:`REWARD_KINDS`."""
+
+
+REWARD_KINDS = ("paper", "staged")
+"""``RewardParams.kind`` by name: 0 Algorithm 3, 1 the staged reward (:mod:`monopick.kernels.staged`)."""
+GRASP_GAP_SLACK = wp.constant(0.004)
+"""The finger gap of a grasp is at most the cube side plus this [m] (open fingers leave 8 cm) ..."""
+GRASP_GAP_SQUEEZE = wp.constant(0.02)
+"""... and at least the cube side minus this (a firm grasp sinks each finger up to ~7 mm into MuJoCo's soft
+contact); closed fingers with nothing between them leave no gap."""
 
 
 @wp.struct
 class RewardTerms:
-    """The reward kernel's outputs, each float32 (N,)."""
+    """The reward kernel's outputs, each (N,): float32 but for ``grasping`` (bool)."""
 
     reward: wp.array(dtype=float)
     r_dis: wp.array(dtype=float)
     r_lif: wp.array(dtype=float)
     r_ali: wp.array(dtype=float)
     r_sta: wp.array(dtype=float)
+    grasping: wp.array(dtype=wp.bool)
+
+
+@wp.func
+def grasp_test(p_a: wp.vec3, p_e: wp.vec3, finger_left: float, finger_right: float, p: RewardParams) -> bool:
+    """The fingers hold the white cube this step: its centre near the grip site and the finger gap (the two finger
+    joints' sum) about the cube's side, lifted or not. The one definition of "grasping" (reward, state, info)."""
+    gap = finger_left + finger_right
+    near = wp.length(p_a - p_e) < p.grasp_distance
+    return near and gap < p.white_size + GRASP_GAP_SLACK and gap > p.white_size - GRASP_GAP_SQUEEZE
+
+
+@wp.func
+def release_fraction(finger_left: float, finger_right: float, p: RewardParams) -> float:
+    """How far the fingers are open beyond the white cube's side: 0 closed on it, 1 fully open."""
+    gap = finger_left + finger_right
+    return wp.clamp((gap - p.white_size) / (2.0 * p.finger_open - p.white_size), 0.0, 1.0)
 
 
 @wp.func
@@ -97,24 +131,73 @@ def write_terms(world: int, terms: wp.vec4, params: RewardParams, terms_out: Rew
     terms_out.reward[world] = weighted_reward(terms, params)
 
 
+STAGED_REACH_GAIN = wp.constant(0.5)
+"""Gain of the staged reach term over the paper's distance sum [1/m]: gentle, so the hand still feels the cube from
+its start half a metre away (issue #23 measured 0.5 as the setting that grasped most)."""
+STAGED_CARRY_GAIN = wp.constant(3.0)
+"""Gain of the carry term over the held cube's distance to its stack pose [1/m]."""
+STAGED_REST_GAIN = wp.constant(10.0)
+"""Gain of the rest term over the placed cube's speed [s/m]."""
+
+
+@wp.func
+def staged_reward(
+    p_a: wp.vec3,
+    p_b: wp.vec3,
+    tips: float,
+    p_e: wp.vec3,
+    grasping: bool,
+    released: float,
+    white_speed: float,
+    p: RewardParams,
+) -> float:
+    """The staged reward of one step, in [-1, 0]: progress ``s`` in [0, 6] minus its maximum, over 6.
+
+    - reach (not grasping): ``s = 1 - tanh(0.5 (D_ac + D_ad + 3 D_ae))`` in [0, 1] (``tips`` is
+      ``D_ac + D_ad``, the finger tips' distances to the white cube);
+    - carry (grasping): ``s = 2 + 1 - tanh(3 |p_a - g|)`` in [2, 3], ``g`` the white cube's centre when it rests
+      on the purple one (lifting and aligning are one distance);
+    - place (the stack pose of Algorithm 3 reached, held or not): ``s = 4 + released + 1 - tanh(10 v_a)`` in
+      [4, 6]: let go (:func:`release_fraction`) and keep the cube still (``v_a`` its speed [m/s]).
+
+    Every step costs ``(6 - s) / 6``; only the stack, which ends the episode, stops the cost, so stacking sooner is
+    always the better return and no stage pays for waiting in it."""
+    s = 1.0 - wp.tanh(STAGED_REACH_GAIN * (tips + 3.0 * wp.length(p_a - p_e)))
+    if grasping:
+        goal = p_b + wp.vec3(0.0, 0.0, 0.5 * (p.white_size + p.purple_size))
+        s = 3.0 - wp.tanh(STAGED_CARRY_GAIN * wp.length(p_a - goal))
+    if stack_pose_reached(p_a, p_b, p):
+        s = 5.0 + released - wp.tanh(STAGED_REST_GAIN * white_speed)
+    return (s - 6.0) / 6.0
+
+
 @wp.kernel
 def compute_reward(
     body_q_in: wp.array(dtype=wp.transform),
+    body_qd_in: wp.array(dtype=wp.spatial_vector),
+    joint_q_in: wp.array(dtype=float),
     layout: WorldLayout,
     params: RewardParams,
     terms_out: RewardTerms,
 ):
-    """Reward terms of every world from the body poses (one thread per world)."""
+    """Reward terms, the reward and the grasp test of every world from the body poses and finger joints."""
     world = wp.tid()
-    terms = algorithm3(
-        body_position(body_q_in, world, layout.white_body, layout),
-        body_position(body_q_in, world, layout.purple_body, layout),
-        body_position(body_q_in, world, layout.left_tip_body, layout),
-        body_position(body_q_in, world, layout.right_tip_body, layout),
-        body_position(body_q_in, world, layout.grip_body, layout),
-        params,
-    )
+    p_a = body_position(body_q_in, world, layout.white_body, layout)
+    p_b = body_position(body_q_in, world, layout.purple_body, layout)
+    p_c = body_position(body_q_in, world, layout.left_tip_body, layout)
+    p_d = body_position(body_q_in, world, layout.right_tip_body, layout)
+    p_e = body_position(body_q_in, world, layout.grip_body, layout)
+    terms = algorithm3(p_a, p_b, p_c, p_d, p_e, params)
     write_terms(world, terms, params, terms_out)
+    coord0 = world * layout.coords_per_world
+    left, right = joint_q_in[coord0 + layout.finger_left], joint_q_in[coord0 + layout.finger_right]
+    grasping = grasp_test(p_a, p_e, left, right, params)
+    terms_out.grasping[world] = grasping
+    if params.kind == 1:
+        white_speed = wp.length(wp.spatial_top(body_qd_in[world * layout.bodies_per_world + layout.white_body]))
+        released = release_fraction(left, right, params)
+        tips = wp.length(p_a - p_c) + wp.length(p_a - p_d)
+        terms_out.reward[world] = staged_reward(p_a, p_b, tips, p_e, grasping, released, white_speed, params)
 
 
 @wp.kernel

@@ -4,7 +4,7 @@ device, and the Warp structs through which the kernels write them in place (zero
 Shapes (N worlds, H = W image side, K = :data:`STATE_DIM`); each tensor is rewritten by every step:
 
 =================== ======================= ==================================================================
-obs["rgb"]          uint8 (N, 3, H, W)      eye-in-hand camera
+obs["rgb"]          uint8 (N, 3, H, W)      eye-in-hand camera (absent with ``renderer="none"``)
 obs["cpe"]          float32 (N, 3)          grip-site position, pytorch-kinematics FK [m]
 obs["state"]        float32 (N, K)          privileged state (:mod:`monopick.kernels.observe`)
 obs["first"]        bool (N,)               this observation is the first of an episode (dm_env's FIRST)
@@ -38,13 +38,17 @@ INFO_KEYS = (
     "physics_resets",
     "nonfinite_actions",
     "solver_overflow",
+    "grasping",
+    "start_grasped",
     "final_state",
 )
 """``info`` entries: the episode's phase flags, this step's reward terms, the episode's steps and return, faults
 counted over the env's life per world (blown-up physics, steps whose actions held NaN or inf, and the bitmask of
 MuJoCo-Warp's overflows, ``mujoco_warp.OverflowType``: contact or constraint buffers full, solver or line-search
-iteration limits reached ...) and the privileged state after the step's physics (for a world that finished, its last
-state)."""
+iteration limits reached ...), ``grasping`` (this step: the fingers closed on the white cube, lifted or not; the
+privileged state's entry :data:`~monopick.kernels.observe.STATE_SLICES` ``"grasping"``), ``start_grasped`` (the
+episode began with the cube in the gripper, ``EnvConfig.grasped_starts``) and the privileged state after the step's
+physics (for a world that finished, its last state)."""
 _FLAGS = ("grasped", "lifted_aligned", "stacked")
 _TERMS = ("r_dis", "r_lif", "r_ali", "r_sta")
 
@@ -61,14 +65,15 @@ class EnvBuffers:
         reward_terms, report, episode_counters: the kernels' structs of those views.
     """
 
-    def __init__(self, num_envs: int, image_size: int, depth: bool, device: torch.device) -> None:
+    def __init__(self, num_envs: int, image_size: int, depth: bool, device: torch.device, camera: bool = True) -> None:
         n, s = num_envs, image_size
 
         def zeros(*shape: int, dtype: torch.dtype = torch.float32) -> torch.Tensor:
             return torch.zeros(*shape, dtype=dtype, device=device)
 
         flag, count = torch.bool, torch.int32
-        self.obs = {"rgb": zeros(n, 3, s, s, dtype=torch.uint8), "cpe": zeros(n, 3), "state": zeros(n, STATE_DIM)}
+        self.obs = {"rgb": zeros(n, 3, s, s, dtype=torch.uint8)} if camera else {}
+        self.obs.update(cpe=zeros(n, 3), state=zeros(n, STATE_DIM))
         self.obs["first"] = zeros(n, dtype=flag)
         if depth:
             self.obs["depth"] = zeros(n, s, s)
@@ -78,14 +83,17 @@ class EnvBuffers:
         self.info.update({k: zeros(n) for k in _TERMS})
         self.info.update(episode_steps=zeros(n, dtype=count), episode_return=zeros(n))
         self.info.update(physics_resets=zeros(n, dtype=count), nonfinite_actions=zeros(n, dtype=count))
+        self.info.update(grasping=zeros(n, dtype=flag), start_grasped=zeros(n, dtype=flag))
         self.info["final_state"] = zeros(n, STATE_DIM)
-        self.counters = {k: zeros(n, dtype=flag) for k in _FLAGS}
+        self.counters = {k: zeros(n, dtype=flag) for k in (*_FLAGS, "start_grasped")}
         self.counters.update(steps=zeros(n, dtype=count), return_sum=zeros(n), episode_count=zeros(n, dtype=count))
+        self.counters["settled_steps"] = zeros(n, dtype=count)
         self.jacobian = zeros(n, 6, 6)
 
         self.views = {name: wp.from_torch(tensor) for name, tensor in self.tensors().items()}
-        self.reward_terms = self._struct(RewardTerms(), reward="reward", **{k: f"info.{k}" for k in _TERMS})
-        report = {k: f"info.{k}" for k in ("episode_steps", "episode_return", *_FLAGS, "final_state")}
+        terms = {k: f"info.{k}" for k in (*_TERMS, "grasping")}
+        self.reward_terms = self._struct(RewardTerms(), reward="reward", **terms)
+        report = {k: f"info.{k}" for k in ("episode_steps", "episode_return", *_FLAGS, "start_grasped", "final_state")}
         self.report = self._struct(StepReport(), terminated="terminated", truncated="truncated", done="done", **report)
         counters = {k: f"counters.{k}" for k in self.counters}
         self.episode_counters = self._struct(EpisodeCounters(), physics_resets="info.physics_resets", **counters)

@@ -21,7 +21,8 @@ from .kernels.look import ViewLook
 from .raycaster import RayCastCamera
 from .scene import SceneSpec
 
-RENDERERS = ("warp", "newton")
+RENDERERS = ("warp", "newton", "none")
+"""Camera back ends by ``EnvConfig.renderer``; ``"none"`` builds no camera (state policies read no image)."""
 
 
 def look_at(eye: Sequence[float], target: Sequence[float]) -> wp.transform:
@@ -100,4 +101,6 @@ def make_camera(
         return NewtonCamera(model, width, height, fov_deg)
     if name == "warp":
         return WarpCamera(model, width, height, fov_deg, depth=depth, shadows=shadows)
+    if name == "none":
+        raise ValueError("renderer 'none' builds no camera: choose 'warp' or 'newton' to render images")
     raise ValueError(f"unknown renderer {name!r}; choose one of {RENDERERS}")

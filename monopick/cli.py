@@ -17,7 +17,7 @@ from .cli_args import in_flag_words, non_negative_int, positive_int
 from .config import EnvConfig
 from .env import PickPlaceEnv
 from .evaluate import PAPER_ROWS, FailureRecorder, markdown_table, run_episodes
-from .policy import BUILT_IN, PRETRAINED_DIR, make_policy, pretrained_paths, trained_image_size
+from .policy import BUILT_IN, PRETRAINED_DIR, make_policy, pretrained_paths, trained_env_settings, trained_image_size
 from .video import EpisodeVideo
 from .viz import mosaic, save_png
 
@@ -26,13 +26,16 @@ DEFAULT_IMAGE_SIZE = 64
 
 def run_demo(args: argparse.Namespace) -> dict:
     """Run one episode in every env with the chosen policy; return the phase counts and write mosaics."""
+    task = trained_env_settings(args.policy)
+    if args.episode_length is not None:
+        task.update(episode_length=args.episode_length, policy_rate=None)  # a step count replaces the seconds
     cfg = EnvConfig(
+        **task,
         num_envs=args.num_envs,
         device=args.device,
         seed=args.seed,
         image_size=args.image_size or trained_image_size(args.policy) or DEFAULT_IMAGE_SIZE,
         renderer=args.renderer,
-        episode_length=args.episode_length,
     )
     out = Path(args.out)
     start = time.perf_counter()
@@ -96,8 +99,13 @@ def run_eval(args: argparse.Namespace) -> list[dict]:
     if not names:
         raise ValueError("name at least one --policy, or pass --pretrained")
     looks = ["none", *(args.perturb or [])]
+    if args.record_failures is None:
+        args.record_failures = 0 if args.renderer == "none" else 3
+    if args.renderer == "none" and (args.record_failures or args.video or args.perturb):
+        raise ValueError("--renderer none renders no image: --record-failures, --video and --perturb need a camera")
     for index, (name, look) in enumerate((name, look) for name in names for look in looks):
         cfg = EnvConfig(
+            **trained_env_settings(name),
             num_envs=args.num_envs or min(args.episodes, 256),
             device=args.device,
             seed=args.seed,
@@ -123,7 +131,7 @@ def run_eval(args: argparse.Namespace) -> list[dict]:
             print(f"video: {video.close()}")
         shipped = Path(name).resolve().parent == PRETRAINED_DIR.resolve()
         label = f"pretrained/{Path(name).name}" if shipped else name
-        rows.append(records.row(label if look == "none" else f"{label} [{look}]"))
+        rows.append(records.row(label if look == "none" else f"{label} [{look}]", policy_dt=cfg.policy_dt))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     table = markdown_table(rows + [dict(r) for r in PAPER_ROWS])
@@ -145,6 +153,7 @@ def run_export_usd(args: argparse.Namespace) -> None:
     if not worlds or min(worlds) < 0:
         raise ValueError(f"--worlds must list world indices >= 0, got {args.worlds!r}")
     cfg = EnvConfig(
+        **trained_env_settings(args.policy),
         num_envs=max(worlds) + 1,
         device=args.device,
         seed=args.seed,
@@ -167,7 +176,7 @@ def run_export_onnx(args: argparse.Namespace) -> None:
     print(f"written: {path} ({path.stat().st_size / 1024:.0f} KiB)")
 
 
-def _add_env_arguments(parser: argparse.ArgumentParser) -> None:
+def _add_env_arguments(parser: argparse.ArgumentParser, renderers: tuple[str, ...] = ("warp", "newton")) -> None:
     parser.add_argument("--device", default=None, help="cpu, cuda or cuda:K (default: a GPU if there is one)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the cube placements and random policies")
     parser.add_argument(
@@ -176,7 +185,7 @@ def _add_env_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         help=f"camera image side [px] (default: a checkpoint's own, else {DEFAULT_IMAGE_SIZE})",
     )
-    parser.add_argument("--renderer", default="warp", choices=("warp", "newton"), help="camera back end")
+    parser.add_argument("--renderer", default="warp", choices=renderers, help="camera back end")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.add_argument("--verbose", action="store_true", help="also print Warp's kernel-module load messages")
 
@@ -204,7 +213,12 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--policy", default="expert", help=f"one of {BUILT_IN}, or a policy file of monopick train")
     demo.add_argument("--num-envs", type=positive_int, default=16, help="parallel envs, one episode each")
     _add_env_arguments(demo)
-    demo.add_argument("--episode-length", type=positive_int, default=300, help="time limit [policy steps]")
+    demo.add_argument(
+        "--episode-length",
+        type=positive_int,
+        default=None,
+        help="time limit [policy steps] (default: the trained policy's episode; 300 steps at the paper's 60 Hz)",
+    )
     demo.add_argument(
         "--watch", type=non_negative_int, default=0, metavar="EVERY", help="also write the mosaic every EVERY steps"
     )
@@ -231,15 +245,16 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument(
         "--record-failures",
         type=non_negative_int,
-        default=3,
+        default=None,
         metavar="K",
-        help="save the first K failures of each cause as GIFs under OUT/failures (0: none)",
+        help="save the first K failures of each cause as GIFs under OUT/failures (0: none; default 3, or 0 with "
+        "--renderer none)",
     )
     _add_video_arguments(evaluate)
     evaluate.add_argument(
         "--video-steps", type=positive_int, default=300, help="with --video: the first this many env steps"
     )
-    _add_env_arguments(evaluate)
+    _add_env_arguments(evaluate, renderers=("warp", "newton", "none"))  # none: state policies, no camera
     usd = sub.add_parser("export-usd", help="write the scene (and a recorded rollout) as USD with physics schemas")
     usd.add_argument("--out", required=True, help="output file: .usda (text) or .usd / .usdc (binary)")
     usd.add_argument("--policy", default=None, help=f"record a rollout of this policy ({BUILT_IN} or a checkpoint)")

@@ -9,6 +9,7 @@ import warp as wp
 
 from .appearance import PERTURBATIONS
 from .camera import RENDERERS
+from .kernels.reward import REWARD_KINDS as REWARDS
 from .scene import SceneSpec
 
 MAX_IMAGE_SIZE = 1024
@@ -34,7 +35,8 @@ class EnvConfig:
     image_size: int = 64
     """Side of the square eye-in-hand image [px]."""
     renderer: str = "warp"
-    """Camera back end: ``"warp"`` (ours) or ``"newton"`` (Newton's SensorCamera, the reference)."""
+    """Camera back end: ``"warp"`` (ours), ``"newton"`` (Newton's SensorCamera, the reference) or ``"none"``: no
+    camera at all, for state policies (``obs`` then has no ``"rgb"``; a step skips the render)."""
     appearance: str = "none"
     """Visual randomisation (``"train"``) or a held-out perturbation of the image, drawn per world at every episode
     start (:data:`monopick.appearance.PERTURBATIONS`); ``"none"``: the benchmark scene. Needs ``renderer="warp"``."""
@@ -50,14 +52,26 @@ class EnvConfig:
     sync: :mod:`monopick.action_check`). Either way non-finite entries act as 0 (the arm holds still) and are
     counted in ``info["nonfinite_actions"]``."""
     episode_length: int = 300
-    """Time limit in policy steps."""
+    """Time limit in policy steps (derived from ``episode_seconds`` when ``policy_rate`` is set)."""
     autoreset: bool = True
     """Reset a world inside ``step`` when its episode ends (the returned observation is then the next episode's
     first); with False the caller resets finished worlds with ``reset(mask=...)``."""
     policy_dt: float = 1.0 / 60.0
-    """Duration of one policy step."""
+    """Duration of one policy step (``1 / policy_rate`` when that is set)."""
     physics_substeps: int = 2
-    """Physics steps per policy step."""
+    """Physics steps per policy step (``physics_rate / policy_rate`` when that is set)."""
+    policy_rate: float | None = None
+    """Policy steps per second [Hz]. When set, the rate changes nothing but how often the policy acts: it derives
+    ``policy_dt``, ``physics_substeps`` (physics stays at ``physics_rate``), ``episode_length`` (from
+    ``episode_seconds``) and ``action_scale`` (from ``action_speed``). ``None``: those four fields as given (the
+    paper's 60 Hz, 2 substeps, 300 steps, 0.1 m / 0.5 rad per step)."""
+    physics_rate: float = 120.0
+    """Physics steps per second with ``policy_rate`` [Hz]; must be a whole multiple of it."""
+    episode_seconds: float = 5.0
+    """Time limit with ``policy_rate`` [s]."""
+    action_speed: tuple[float, float, float, float, float, float] = (6.0, 6.0, 6.0, 30.0, 30.0, 30.0)
+    """Grip-site speed at action 1 with ``policy_rate`` (m/s, m/s, m/s, rad/s, rad/s, rad/s): ``action_scale`` is
+    this divided by the rate (the default is the paper's 0.1 m and 0.5 rad per step at 60 Hz)."""
     solver_iterations: int = 20
     """MuJoCo-Warp's constraint solver iterations per substep (``benchmarks.fidelity`` trades them for speed)."""
     solver_ls_iterations: int = 10
@@ -78,6 +92,19 @@ class EnvConfig:
     """Cube yaws are drawn within +- this."""
     min_cube_separation: float = 0.1626
     """Smallest xy distance between the two cube centres at reset."""
+    reward: str = "paper"
+    """``"paper"``: Algorithm 3 (:mod:`monopick.kernels.reward`, the weights and gains below); ``"staged"``:
+    reach, then grasp-gated carry to the stack pose, then release and rest, each stage bounded and every step's
+    reward in [-1, 0], so only a stack ends the penalties (:mod:`monopick.kernels.staged`, docs/rewards.md)."""
+    grasped_starts: float = 0.0
+    """Share of episodes that begin with the white cube already closed in the gripper at the arm's start pose (set
+    from the state, not by running the expert); ``info["start_grasped"]`` marks them. In [0, 1)."""
+    success_settle_steps: int = 0
+    """0: success is the one-step test of the paper's task (stack pose, gripper let go, purple cube on the table);
+    k >= 1: that must hold with the white cube slower than ``settle_speed`` for k consecutive steps, so tossing
+    the cube through the tolerance band is no stack."""
+    settle_speed: float = 0.02
+    """Largest white-cube speed of a settled stack [m/s]."""
     reward_alpha: float = 10.0
     """Gain alpha of the distance term r_dis [1/m]."""
     reward_gamma: float = 10.0
@@ -106,6 +133,22 @@ class EnvConfig:
     scene: SceneSpec = field(default_factory=SceneSpec)
     """Geometry, materials and drive gains."""
 
+    def __post_init__(self) -> None:
+        if self.policy_rate is None:
+            return
+        rate = float(self.policy_rate)
+        if not rate > 0.0:
+            raise ValueError(f"EnvConfig.policy_rate must be > 0 Hz, got {self.policy_rate}")
+        substeps = self.physics_rate / rate
+        if abs(substeps - round(substeps)) > 1e-6 or round(substeps) < 1:
+            raise ValueError(
+                f"EnvConfig.physics_rate {self.physics_rate} Hz must be a whole multiple of policy_rate {rate} Hz"
+            )
+        self.policy_dt = 1.0 / rate
+        self.physics_substeps = round(substeps)
+        self.episode_length = max(1, round(self.episode_seconds * rate))
+        self.action_scale = tuple(float(v) / rate for v in self.action_speed)
+
     def resolved_device(self) -> str:
         """The device string after resolving ``None``."""
         return resolve_device(self.device)
@@ -113,7 +156,7 @@ class EnvConfig:
     def validate(self) -> None:
         """Raise ``TypeError`` / ``ValueError`` naming the first field that cannot work."""
         for name in ("num_envs", "seed", "image_size", "episode_length", "physics_substeps", "solver_iterations",
-                     "solver_ls_iterations"):  # fmt: skip
+                     "solver_ls_iterations", "success_settle_steps"):  # fmt: skip
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int):
                 raise TypeError(f"EnvConfig.{name} must be an int, got {type(value).__name__} {value!r}")
@@ -143,6 +186,12 @@ class EnvConfig:
             raise ValueError(
                 f"EnvConfig.reward_alpha and reward_gamma must be > 0, got {self.reward_alpha}, {self.reward_gamma}"
             )
+        if self.reward not in REWARDS:
+            raise ValueError(f"EnvConfig.reward must be one of {REWARDS}, got {self.reward!r}")
+        if not 0.0 <= self.grasped_starts < 1.0:
+            raise ValueError(f"EnvConfig.grasped_starts must be in [0, 1), got {self.grasped_starts}")
+        if self.success_settle_steps < 0:
+            raise ValueError(f"EnvConfig.success_settle_steps must be >= 0, got {self.success_settle_steps}")
         if self.renderer not in RENDERERS:
             raise ValueError(f"EnvConfig.renderer must be one of {RENDERERS}, got {self.renderer!r}")
         looks = ("none", *PERTURBATIONS)
@@ -152,8 +201,8 @@ class EnvConfig:
             raise ValueError(f"EnvConfig.appearance={self.appearance!r} needs renderer='warp' (ours)")
         if (self.depth or self.shadows) and self.renderer != "warp":
             raise ValueError("EnvConfig.depth and EnvConfig.shadows need renderer='warp'")
-        if len(self.action_scale) != 6 or len(self.reward_weights) != 4:
-            raise ValueError("EnvConfig.action_scale needs 6 numbers and reward_weights 4")
+        if len(self.action_scale) != 6 or len(self.reward_weights) != 4 or len(self.action_speed) != 6:
+            raise ValueError("EnvConfig.action_scale and action_speed need 6 numbers and reward_weights 4")
         if 2.0 * self.cube_xy_range * 2**0.5 < self.min_cube_separation:
             raise ValueError(
                 f"EnvConfig.min_cube_separation {self.min_cube_separation} m cannot be met within "
@@ -188,8 +237,12 @@ def parse_env_setting(text: str) -> tuple[str, Any]:
             return name, raw.strip().lower() in ("true", "1")
         if isinstance(default, tuple):
             return name, tuple(float(x) for x in raw.split(","))
-        if default is None or isinstance(default, str):
-            return name, raw if raw.lower() != "none" else None
+        if isinstance(default, str):
+            return name, raw
+        if default is None:  # an optional number (policy_rate) or device
+            if raw.lower() == "none":
+                return name, None
+            return name, float(raw) if name == "policy_rate" else raw
         return name, type(default)(raw)
     except ValueError:
         raise ValueError(f"--env {text!r}: {raw!r} is not a {type(default).__name__}") from None

@@ -3,7 +3,7 @@
 Contract (N = ``num_envs``, H = W = ``image_size``, K = :data:`STATE_DIM`; every tensor lives on ``env.device``)::
 
     obs = env.reset()
-    obs["rgb"]    uint8   (N, 3, H, W)  eye-in-hand camera
+    obs["rgb"]    uint8   (N, 3, H, W)  eye-in-hand camera (absent with ``renderer="none"``: no render at all)
     obs["cpe"]    float32 (N, 3)        grip-site position in the robot-base frame [m] (pytorch-kinematics FK)
     obs["state"]  float32 (N, K)        privileged state, layout in :mod:`monopick.kernels.observe`
     obs["first"]  bool    (N,)          this observation begins an episode (all after reset(); dm_env's FIRST)
@@ -49,7 +49,7 @@ from .kernel_params import control_params, episode_params, reset_params, reward_
 from .kernels.control import actions_to_targets
 from .kernels.episode import update_episodes
 from .kernels.observe import STATE_DIM, gather_observations
-from .kernels.reset import mask_articulations, reset_worlds
+from .kernels.reset import mask_articulations, place_in_gripper, reset_worlds
 from .kernels.reward import compute_reward
 from .kinematics import GripKinematics
 from .physics import Physics
@@ -89,7 +89,8 @@ class PickPlaceEnv:
                 ls_iterations=cfg.solver_ls_iterations, integrator=cfg.solver_integrator, cone=cfg.solver_cone,
             )  # fmt: skip
             self.state, self.control = self.physics.state, self.physics.control
-            self.buffers = EnvBuffers(cfg.num_envs, cfg.image_size, cfg.depth, self.device)
+            camera = cfg.renderer != "none"
+            self.buffers = EnvBuffers(cfg.num_envs, cfg.image_size, cfg.depth, self.device, camera=camera)
             self.obs, self.info = self.buffers.obs, self.buffers.info
             # MuJoCo-Warp ORs each world's overflows into its own array: info reads it without a copy
             self.info["solver_overflow"] = wp.to_torch(self.physics.solver.mjw_data.overflow)
@@ -108,9 +109,11 @@ class PickPlaceEnv:
                 n, ACTION_DIM, self.device, cfg.validate_actions, self.info["nonfinite_actions"]
             )
             self.kinematics = GripKinematics(self.device)
-            self.camera = make_camera(
-                cfg.renderer, self.model, cfg.image_size, cfg.image_size, cfg.fov_deg, cfg.depth, cfg.shadows
-            )
+            self.camera = None
+            if camera:
+                self.camera = make_camera(
+                    cfg.renderer, self.model, cfg.image_size, cfg.image_size, cfg.fov_deg, cfg.depth, cfg.shadows
+                )
             self._camera_poses = wp.zeros(n, dtype=wp.transform)
             self.appearance = None
             if cfg.appearance != "none":
@@ -219,7 +222,7 @@ class PickPlaceEnv:
         wp.launch(
             compute_reward,
             dim=self.num_envs,
-            inputs=[self.state.body_q, self.layout, self.reward_params],
+            inputs=[self.state.body_q, self.state.body_qd, self.state.joint_q, self.layout, self.reward_params],
             outputs=[b.reward_terms],
         )
         wp.launch(
@@ -230,6 +233,7 @@ class PickPlaceEnv:
                 self.state.body_qd,
                 self.state.joint_q,
                 self.layout,
+                b.reward_terms.grasping,
                 self.reward_params,
                 self.episode_params,
             ],
@@ -258,6 +262,13 @@ class PickPlaceEnv:
             outputs=[self._articulation_mask],
         )
         newton.eval_fk(self.model, self.state.joint_q, self.state.joint_qd, self.state, mask=self._articulation_mask)
+        if self.cfg.grasped_starts > 0.0:
+            wp.launch(
+                place_in_gripper,
+                dim=self.num_envs,
+                inputs=[b.report.done, self.layout, b.episode_counters],
+                outputs=[self.state.joint_q, self.state.body_q, self.state.body_qd],
+            )
         if self.appearance is not None:
             self.appearance.draw(self.buffers.done)
 
@@ -277,11 +288,13 @@ class PickPlaceEnv:
         wp.launch(
             gather_observations,
             dim=self.num_envs,
-            inputs=[self.state.body_q, self.state.joint_q, self.layout],
+            inputs=[self.state.body_q, self.state.joint_q, self.layout, self.reward_params],
             outputs=[self.buffers.views["obs.state"], self._camera_poses],
         )
 
     def _render(self) -> None:
+        if self.camera is None:
+            return
         views = self.buffers.views
         if self.appearance is None:
             self.camera.render(self.state, self._camera_poses, views["obs.rgb"], views.get("obs.depth"))

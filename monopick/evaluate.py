@@ -59,8 +59,9 @@ class EpisodeRecords:
     seen: torch.Tensor = field(repr=False)
     """How many times each episode was recorded (1 for every episode once the evaluation is done)."""
 
-    def row(self, name: str) -> dict:
-        """The Table 1 row of these episodes, plus failure counts."""
+    def row(self, name: str, policy_dt: float = 1.0 / 60.0) -> dict:
+        """The Table 1 row of these episodes, plus failure counts; ``policy_dt`` [s] converts the mean steps of
+        stacks into seconds (``mean_seconds``), which compares policies acting at different rates."""
         episodes = int(self.stacked.numel())
         stacked = self.stacked
         causes = {c: int((self.cause == i).sum()) for i, c in enumerate(FAILURE_CAUSES)}
@@ -71,6 +72,9 @@ class EpisodeRecords:
             "lift_align": int(self.lifted_aligned.sum()),
             "stack": int(stacked.sum()),
             "mean_steps": round(float(self.steps[stacked].float().mean()), 1) if bool(stacked.any()) else None,
+            "mean_seconds": (
+                round(float(self.steps[stacked].float().mean()) * policy_dt, 2) if bool(stacked.any()) else None
+            ),
             "mean_reward": round(float(self.reward.mean()), 1),
             "failures": causes,
         }
@@ -213,15 +217,20 @@ class FailureRecorder:
 
 
 def markdown_table(rows: list[dict]) -> str:
-    """Table 1 as markdown: successes / episodes, mean steps of successful episodes, mean episode reward."""
+    """Table 1 as markdown: successes / episodes, mean steps (and seconds) of successful episodes, mean episode
+    reward (of the reward each policy's env pays)."""
     lines = [
-        "| policy | Grasp | Lift & Align | Stack | mean steps (stacks) | mean reward |",
-        "|---|---|---|---|---|---|",
+        "| policy | Grasp | Lift & Align | Stack | mean steps (stacks) | mean seconds (stacks) | mean reward |",
+        "|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         e = r["episodes"]
+        seconds = r.get("mean_seconds")
+        if seconds is None and r["mean_steps"] is not None:
+            seconds = round(r["mean_steps"] / 60.0, 2)  # the paper's rows: 60 Hz
         lines.append(
             f"| {r['policy']} | {r['grasp']}/{e} | {r['lift_align']}/{e} | {r['stack']}/{e} | "
-            f"{r['mean_steps'] if r['mean_steps'] is not None else '-'} | {r['mean_reward']} |"
+            f"{r['mean_steps'] if r['mean_steps'] is not None else '-'} | {seconds if seconds is not None else '-'} "
+            f"| {r['mean_reward']} |"
         )
     return "\n".join(lines)

@@ -68,7 +68,9 @@ def _env_config(keys: tuple[str, ...], num_envs: int, settings: dict[str, Any]) 
     settings = dict(settings)
     settings.pop("max_episode_steps", None)  # Gymnasium's name; the time limit is EnvConfig.episode_length
     if "rgb" not in keys:
-        settings.setdefault("image_size", 8)  # nobody looks: render as little as the renderer allows
+        settings.setdefault("renderer", "none")  # nobody looks: no camera, no render
+    elif settings.get("renderer") == "none":
+        raise ValueError("these observations include 'rgb', and renderer='none' renders no image: drop one of them")
     unknown = sorted(set(settings) - set(EnvConfig.__dataclass_fields__))
     if unknown:
         raise TypeError(f"unknown monopick env setting(s) {unknown}; valid: {sorted(EnvConfig.__dataclass_fields__)}")

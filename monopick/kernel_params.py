@@ -8,7 +8,7 @@ from .config import EnvConfig
 from .kernels.control import ControlParams, vec6
 from .kernels.episode import EpisodeParams
 from .kernels.reset import ResetParams
-from .kernels.reward import RewardParams
+from .kernels.reward import REWARD_KINDS, RewardParams
 
 
 def control_params(cfg: EnvConfig, arm_step_limit: Sequence[float]) -> ControlParams:
@@ -26,6 +26,8 @@ def reward_params(cfg: EnvConfig) -> RewardParams:
     p.alpha, p.gamma, p.lift_clip = cfg.reward_alpha, cfg.reward_gamma, cfg.lift_clip
     p.stack_xy_tol, p.stack_z_tol = cfg.stack_xy_tol, cfg.stack_z_tol
     p.w_dis, p.w_lif, p.w_ali, p.w_sta = cfg.reward_weights
+    p.grasp_distance, p.finger_open = cfg.hold_distance, spec.finger_open
+    p.kind = REWARD_KINDS.index(cfg.reward)
     return p
 
 
@@ -36,6 +38,7 @@ def episode_params(cfg: EnvConfig) -> EpisodeParams:
     p.release_distance, p.max_body_speed, p.max_steps = cfg.release_distance, cfg.max_body_speed, cfg.episode_length
     w_dis, w_lif, w_ali, _ = cfg.reward_weights
     p.success_bonus_rate = (w_dis + w_lif + w_ali) if cfg.success_bonus else 0.0
+    p.settle_steps, p.settle_speed = cfg.success_settle_steps, cfg.settle_speed
     return p
 
 
@@ -45,5 +48,5 @@ def reset_params(cfg: EnvConfig) -> ResetParams:
     p.table_x, p.table_y, p.table_z = spec.table_center
     p.xy_range, p.yaw_range, p.min_separation = cfg.cube_xy_range, cfg.cube_yaw_range, cfg.min_cube_separation
     p.white_size, p.purple_size, p.joint_noise = spec.white_size, spec.purple_size, cfg.joint_noise
-    p.seed = cfg.seed
+    p.grasped_starts, p.seed = cfg.grasped_starts, cfg.seed
     return p

@@ -22,9 +22,11 @@ from .training.checkpoints import POLICY_FORMAT, learner_config, load_checkpoint
 Policy = Callable[[dict[str, torch.Tensor]], torch.Tensor]
 BUILT_IN = ("expert", "random", "zero")
 PRETRAINED_DIR = Path(__file__).parent / "pretrained"
-PRETRAINED = ("paper-state.pt", "paper-pixels.pt")
+PRETRAINED = ("paper-state.pt", "paper-pixels.pt", "ppo-state.pt")
 """The policies shipped in ``monopick/pretrained`` (``monopick eval --pretrained``): the privileged state baseline
-and the eye-in-hand pixel policy, both trained with ``monopick train --preset paper-state`` / ``paper-pixels``."""
+and the eye-in-hand pixel policy, both distilled by DAgger (``monopick train --preset paper-state`` /
+``paper-pixels``), and PPO from scratch on the state (``--preset ppo-state``; every PPO file's name begins
+``ppo-``)."""
 
 
 def pretrained_paths() -> list[Path]:
@@ -44,20 +46,48 @@ def trained_image_size(name: str | None) -> int | None:
     return load_actor_critic(name)[2]
 
 
+RUN_FIELDS = (
+    "num_envs", "device", "seed", "image_size", "renderer", "appearance", "grasped_starts", "validate_actions",
+    "autoreset", "depth", "shadows",
+)  # fmt: skip
+"""Env settings of a training run that are not the task a policy learned: an evaluation chooses its own."""
+
+
+def trained_env_settings(name: str | None) -> dict:
+    """The task a checkpoint file's policy was trained on (policy rate, action scale, episode length, reward,
+    success test ...: its saved env config without :data:`RUN_FIELDS`); ``{}`` for the built-in policies and names
+    that are no file. An evaluation builds its env from these, so a policy acts as it learned to."""
+    if name is None or name in BUILT_IN or not Path(name).is_file():
+        return {}
+    saved = load_checkpoint(name, kind=POLICY_FORMAT).get("env_config", {})
+    return {k: (tuple(v) if isinstance(v, list) else v) for k, v in saved.items() if k not in RUN_FIELDS}
+
+
 def load_actor_critic(path: str | Path) -> tuple[ActorCritic, ModelConfig, int]:
     """The networks of a ``policy.pt`` or ``checkpoint.pt`` written by ``monopick train``, on the CPU in eval mode,
     with their model config and the image size they were trained on."""
     data = load_checkpoint(path, kind=POLICY_FORMAT)
     cfg = learner_config(data).model
     image_size = data["env_config"]["image_size"]
+    weights = network_weights(data)
     model = ActorCritic(
-        cfg, ACTION_DIM, image_size=image_size if cfg.obs_mode == "pixels" else None, state_dim=STATE_DIM
+        cfg, ACTION_DIM, image_size=image_size if cfg.obs_mode == "pixels" else None, state_dim=saved_state_dim(weights)
     )
     try:
-        model.load_state_dict(network_weights(data))
+        model.load_state_dict(weights)
     except RuntimeError as error:
         raise ValueError(f"{path} does not fit a {cfg.obs_mode} policy of this env: {error}") from error
     return model.eval(), cfg, image_size
+
+
+def saved_state_dim(weights: dict[str, torch.Tensor]) -> int:
+    """How many privileged-state entries a network's weights read (the layout grows at its end: older policies
+    read fewer, :mod:`monopick.kernels.observe`); :data:`STATE_DIM` when no part reads the state."""
+    # a state MLP's first layer (actor in state mode, critic in state mode or asymmetric) is (hidden, K)
+    for name in ("actor_trunk.0.weight", "critic_trunk.0.weight"):
+        if name in weights:
+            return int(weights[name].shape[1])
+    return STATE_DIM
 
 
 def load_trained(path: str | Path, env: PickPlaceEnv) -> Policy:
@@ -72,6 +102,8 @@ def load_trained(path: str | Path, env: PickPlaceEnv) -> Policy:
             f"{path} was trained on {trained_size}x{trained_size} images ({cfg.obs_mode} mode); "
             f"this env renders {env.image_size}x{env.image_size}: pass --image-size {trained_size}"
         )
+    if cfg.obs_mode == "pixels" and "rgb" not in env.obs:
+        raise ValueError(f"{path} is a pixel policy, and this env renders no image (renderer='none')")
     model = model.to(env.device)
     history = FrameHistory(cfg.frame_stack, env.obs["rgb"], cfg.frame_stride) if cfg.frame_stack > 1 else None
 

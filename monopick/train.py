@@ -39,7 +39,7 @@ def build_parser(learner_defaults: TrainConfig | None = None) -> argparse.Argume
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    presets = ", ".join(f"{k} ({v['doc']})" for k, v in PRESETS.items())
+    presets = ", ".join(f"{k} ({v['doc']})" for k, v in PRESETS.items()).replace("%", "%%")  # argparse formats help
     parser.add_argument("--preset", default="cpu-smoke", help=f"one of: {presets}")
     parser.add_argument(
         "--iterations", type=positive_int, default=None, help="training iterations (default: the preset's)"
@@ -84,7 +84,8 @@ def build_parser(learner_defaults: TrainConfig | None = None) -> argparse.Argume
         "--gpus",
         type=positive_int,
         default=1,
-        help="data-parallel over K GPUs of this host (re-launches under torchrun)",
+        help="data-parallel over K GPUs of this host, or with --device cpu over K processes of one core each (gloo); "
+        "re-launches under torchrun, --num-envs worlds per process",
     )
     parser.add_argument(
         "--watch",
@@ -192,6 +193,7 @@ def _launch_ranks(args: argparse.Namespace, argv: list[str]) -> int:
     command = [sys.executable, "-m", "torch.distributed.run", "--standalone", f"--nproc-per-node={args.gpus}"]
     command += ["-m", "monopick.train", *rest]
     env = dict(os.environ, NCCL_NVLS_ENABLE="0")
+    env.setdefault("OMP_NUM_THREADS", "1")  # CPU ranks (gloo): one core each, as Warp's CPU kernels use
     return subprocess.run(command, env=env).returncode
 
 

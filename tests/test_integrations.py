@@ -88,6 +88,18 @@ def test_gymnasium_refuses_bad_specs_with_clear_errors():
         gym.make_vec("monopick/PickStack-v0", num_envs=2, imagesize=8)
     with pytest.raises(ValueError, match="observation keys"):
         monopick.gym.PickStackVectorEnv(2, keys=("rgb", "depth"), device="cpu")
+    with pytest.raises(ValueError, match="renderer='none' renders no image"):
+        gym.make_vec("monopick/PickStack-Pixels-v0", num_envs=2, device="cpu", renderer="none")
+
+
+def test_the_state_variant_builds_no_camera():
+    import gymnasium as gym
+
+    import monopick.gym  # noqa: F401
+
+    envs = gym.make_vec("monopick/PickStack-State-v0", num_envs=2, device="cpu")
+    obs, _ = envs.reset(seed=3)
+    assert envs.unwrapped.env.camera is None and set(obs) == {"state"} and "rgb" not in envs.unwrapped.env.obs
 
 
 def test_rl_games_ppo_drives_the_env_and_logs_our_columns(tmp_path):

@@ -20,7 +20,7 @@ def test_shipped_policies_are_small_and_load():
         model, cfg, _ = load_actor_critic(path)
         modes.append(cfg.obs_mode)
         assert all(torch.isfinite(v).all() for v in model.state_dict().values() if v.is_floating_point())
-    assert modes == ["state", "pixels"]
+    assert modes == ["state", "pixels", "state"]
 
 
 def test_shipped_pixel_policy_exports_to_onnx_with_torchs_actions(tmp_path, rng):
@@ -39,7 +39,7 @@ def test_shipped_pixel_policy_exports_to_onnx_with_torchs_actions(tmp_path, rng)
     np.testing.assert_allclose(got, want, atol=1e-5)
 
 
-def test_eval_pretrained_tables_the_expert_and_both_policies(tmp_path):
+def test_eval_pretrained_tables_the_expert_and_every_shipped_policy(tmp_path):
     argv = ["eval", "--pretrained", "--episodes", "2", "--num-envs", "2", "--device", "cpu", "--quiet"]
     assert cli([*argv, "--record-failures", "0", "--out", str(tmp_path)]) == 0
     rows = json.loads((tmp_path / "table.json").read_text())["rows"]

@@ -18,6 +18,8 @@ def poisoned_counters(n: int) -> EpisodeCounters:
         setattr(counters, name, wp.full(n, True, dtype=wp.bool, device="cpu"))
     counters.episode_count = wp.zeros(n, dtype=wp.int32, device="cpu")
     counters.physics_resets = wp.full(n, 5, dtype=wp.int32, device="cpu")
+    counters.start_grasped = wp.full(n, True, dtype=wp.bool, device="cpu")
+    counters.settled_steps = wp.full(n, 9, dtype=wp.int32, device="cpu")
     return counters
 
 
@@ -49,6 +51,8 @@ def run_resets(n, seed, rounds, cfg, index, done=None):
     for name in ("grasped", "lifted_aligned", "stacked"):
         assert (getattr(counters, name).numpy() == ~reset).all(), name
     assert (counters.physics_resets.numpy() == 5).all()  # a life-long count: resets leave it
+    assert (counters.start_grasped.numpy() == ~reset).all()  # no grasped starts in these configs
+    assert (counters.settled_steps.numpy() == np.where(reset, 0, 9)).all()
     robot = list(index.arm_dofs + index.finger_dofs)
     q_now, target_now = (a.numpy().reshape(n, index.coords_per_world) for a in (q, target))
     np.testing.assert_array_equal(target_now[reset][:, robot], q_now[reset][:, robot])  # the drives hold the reset pose

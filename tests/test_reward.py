@@ -58,13 +58,17 @@ def test_reward_kernel_matches_float64_reference(rng):
     layout.bodies_per_world = BODIES
     layout.white_body, layout.purple_body, layout.left_tip_body, layout.right_tip_body, layout.grip_body = A, B, C, D, E
     names = ("r_dis", "r_lif", "r_ali", "r_sta", "reward")
+    layout.coords_per_world, layout.finger_left, layout.finger_right = 2, 0, 1
     terms = RewardTerms()
     for name in names:
         setattr(terms, name, wp.full(n, np.nan, dtype=float, device="cpu"))  # poison
+    terms.grasping = wp.zeros(n, dtype=wp.bool, device="cpu")
+    body_qd = wp.zeros(n * BODIES, dtype=wp.spatial_vector, device="cpu")
+    fingers = wp.array(rng.uniform(0.0, 0.04, size=2 * n).astype(np.float32), dtype=float, device="cpu")
     wp.launch(
         compute_reward,
         dim=n,
-        inputs=[wp.array(body_q.reshape(-1, 7), dtype=wp.transform, device="cpu"), layout, params],
+        inputs=[wp.array(body_q.reshape(-1, 7), dtype=wp.transform, device="cpu"), body_qd, fingers, layout, params],
         outputs=[terms],
         device="cpu",
     )

@@ -40,6 +40,37 @@ def test_resume_continues_exactly_like_an_uninterrupted_run(tmp_path, monkeypatc
     assert (resumed / "policy.pt").is_file()
 
 
+def test_ctrl_c_finishes_the_iteration_under_way_and_the_resume_is_exact(tmp_path, monkeypatch):
+    """A Ctrl-C during iteration 2 lets it finish: the checkpoint holds 2 whole iterations (not a half-collected
+    rollout labelled as one), the command exits 130, and resuming to 4 equals a run that was never stopped."""
+    import os
+    import signal
+
+    from monopick.rl.runner import Runner
+
+    monkeypatch.setitem(PRESETS["cpu-smoke"]["env"], "episode_length", 12)
+    straight = train([*SMOKE, "--iterations", "4", "--out", str(tmp_path / "a")])
+    original, calls = Runner.train_iteration, []
+
+    def interrupted_during_the_second(self):
+        calls.append(1)
+        if len(calls) == 2:
+            os.kill(os.getpid(), signal.SIGINT)  # arrives mid-iteration, before the rollout
+        return original(self)
+
+    monkeypatch.setattr(Runner, "train_iteration", interrupted_during_the_second)
+    with pytest.raises(SystemExit) as stop:
+        train([*SMOKE, "--iterations", "4", "--out", str(tmp_path / "b")])
+    assert stop.value.code == 130 and len(calls) == 2
+    assert load_checkpoint(tmp_path / "b" / "checkpoint.pt")["iteration"] == 2
+    monkeypatch.setattr(Runner, "train_iteration", original)
+    resumed = train([*SMOKE, "--iterations", "4", "--out", str(tmp_path / "b"), "--resume"])
+    for ra, rb in zip(rows(straight), rows(resumed), strict=True):
+        assert {k: ra[k] for k in ("env_steps", "episode_reward", "actor_loss", "kl")} == {
+            k: rb[k] for k in ("env_steps", "episode_reward", "actor_loss", "kl")
+        }
+
+
 @pytest.mark.parametrize("name", sorted(PRESETS))
 def test_every_preset_gives_valid_configs_with_its_settings(name):
     env_cfg, learner_cfg, iterations = _configs(parse_args(["--preset", name]))

@@ -6,9 +6,9 @@ colours, batched over worlds, with soft silhouettes (:mod:`monopick.kernels.soft
     rgb, depth = camera.render(body_q, camera_poses, edge_px=1.0)   # linear RGB (N, 3, H, W), depth (N, H, W)
     loss = (to_srgb(rgb) - target).square().mean(); loss.backward()  # body_q.grad, camera_poses.grad ...
 
-``edge_px`` is the width ``w`` of the soft edge in pixels (a ray passing ``m`` pixels outside a silhouette sees the
-shape with coverage ``exp(-(m / w)^2)``: 0.37 at ``w``, nothing beyond ``4 w``); as it goes to 0 the image becomes
-the hard camera's.
+``edge_px`` is the width ``w`` of the soft edge in pixels: coverage is 1/2 on a silhouette, symmetric about it and
+smooth, 0.18 for a ray passing ``w`` pixels outside it (0.82 as far inside), 0 and 1 from ``4 w`` on
+(:mod:`monopick.kernels.soft_raycast` gives the formula); as ``w`` goes to 0 the image becomes the hard camera's.
 Gradients flow to ``body_q`` (through each shape's world pose), to ``camera_poses`` and to ``colors``; not to
 shape sizes, lights or the background. Shape world poses are composed in torch from ``body_q`` and each shape's
 pose on its body, so a camera pose that is itself a function (a mount offset on a link, say) differentiates too.

@@ -20,7 +20,7 @@ import torch
 from torch import nn
 
 from . import distributed
-from .config import TrainConfig
+from .config import ConfigError, TrainConfig
 from .losses import gaussian_log_prob
 from .networks import ActorCritic
 from .normalize import RunningMeanStd
@@ -88,7 +88,15 @@ class Learner:
 
     @classmethod
     def from_env(cls, cfg: TrainConfig, env: Any) -> Learner:
-        """Build for an env following the contract (``action_dim``, ``image_size``, ``state_dim``, ``device``)."""
+        """Build for an env following the contract (``action_dim``, ``image_size``, ``state_dim``, ``device``).
+        ``ConfigError`` when the networks read an image and the env renders none (``renderer="none"``)."""
+        obs = getattr(env, "obs", None)
+        reads_image = cfg.model.obs_mode == "pixels"
+        if reads_image and isinstance(obs, Mapping) and "rgb" not in obs:
+            raise ConfigError(
+                "obs_mode='pixels' reads the eye-in-hand image, and this env renders none (renderer='none'): "
+                "use renderer 'warp' (or 'newton'), or obs_mode='state'"
+            )
         return cls(
             cfg,
             action_dim=env.action_dim,

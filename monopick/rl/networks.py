@@ -300,6 +300,8 @@ class ActorCritic(nn.Module):
             if k not in obs and k not in self.actor_keys:
                 continue
             x = obs[k]
+            if k == "state" and self.state_dim is not None and x.shape[-1] > self.state_dim:
+                x = x[..., : self.state_dim]  # trained before the state grew at its end: read its first entries
             if k != "rgb":
                 x = x.float()
                 if k in self.normalizers:

@@ -48,6 +48,8 @@ class EpisodeStats:
             name: torch.zeros((), dtype=torch.float64, device=self.device) for name in self.FLAGS + self.TERMS
         }
         self._faults: dict[str, torch.Tensor] = {}
+        # episodes that began grasped (EnvConfig.grasped_starts): how many ended, and their flags
+        self._grasped_starts = torch.zeros(1 + len(self.FLAGS), dtype=torch.float64, device=self.device)
 
     FLAGS = ("grasped", "lifted_aligned", "stacked")
     """Per-episode phase flags of ``info`` averaged over finished episodes (``*_rate``)."""
@@ -67,8 +69,17 @@ class EpisodeStats:
     ) -> None:
         """Account one step: reward float (N,), terminated / truncated bool (N,); ``info`` entries named in
         :attr:`FLAGS` / :attr:`TERMS`, where present, feed the rates and term means. ``counted`` bool (N,): only
-        these envs' steps and finished episodes enter the means (all when omitted)."""
+        these envs' steps and finished episodes enter the means (all when omitted). Episodes that began with the
+        cube in the gripper (``info["start_grasped"]``) never enter them: their rates are kept apart
+        (``grasped_start_*`` in :meth:`pop`)."""
         ended = terminated | truncated
+        if info is not None and "start_grasped" in info:
+            began_grasped = info["start_grasped"]
+            finished = (ended & began_grasped).to(torch.float64)
+            flags = [(info[k].to(torch.float64) * finished).sum() for k in self.FLAGS if k in info]
+            if len(flags) == len(self.FLAGS):
+                self._grasped_starts += torch.stack([finished.sum(), *flags])
+            counted = ~began_grasped if counted is None else counted & ~began_grasped
         if counted is not None:
             terminated, truncated = terminated & counted, truncated & counted
         weight = torch.ones_like(reward, dtype=torch.float64) if counted is None else counted.to(torch.float64)
@@ -112,11 +123,13 @@ class EpisodeStats:
 
         Keys: episodes, episode_return, episode_length, success_rate (NaN without
         finished episodes), reward_mean (mean per-step reward), ``<flag>_rate`` for each
-        of :attr:`FLAGS`, the per-step mean of each of :attr:`TERMS` and the totals of :attr:`FAULTS` (where the env
-        reports them)."""
+        of :attr:`FLAGS`, the per-step mean of each of :attr:`TERMS`, the totals of :attr:`FAULTS` (where the env
+        reports them) and ``grasped_start_<flag>_rate`` over the episodes that began grasped."""
         faults = [(v != 0) if k == "solver_overflow" else v for k, v in self._faults.items()]
         extra = torch.stack([self._extra[k] for k in self.FLAGS + self.TERMS] + [f.sum().double() for f in faults])
         values = torch.cat([self._sums, extra]).tolist()
+        started_grasped, *started_flags = self._grasped_starts.tolist()
+        self._grasped_starts.zero_()
         fault_totals = dict(zip(self._faults, values[6 + len(self.FLAGS) + len(self.TERMS) :], strict=True))
         n, ret, length, succ, rsum, steps = values[:6]
         flags = values[6 : 6 + len(self.FLAGS)]
@@ -135,6 +148,12 @@ class EpisodeStats:
         out.update({f"{k}_rate": (v / n if n else nan) for k, v in zip(self.FLAGS, flags, strict=True)})
         out.update({k: (v / steps if steps else nan) for k, v in zip(self.TERMS, terms, strict=True)})
         out.update(fault_totals)
+        out.update(
+            {
+                f"grasped_start_{k}_rate": (v / started_grasped if started_grasped else nan)
+                for k, v in zip(self.FLAGS, started_flags, strict=True)
+            }
+        )
         return out
 
 

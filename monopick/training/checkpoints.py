@@ -98,7 +98,9 @@ def write_policy(
 
 def init_from_policy(path: str | Path, learner: Learner, env_cfg: EnvConfig) -> dict[str, Any]:
     """Load the network weights of a policy file or checkpoint into ``learner.model``; returns where they came
-    from (``{"path", "env_steps"}``). ``ValueError`` naming both sides when the file's networks do not fit."""
+    from (``{"path", "env_steps"}``). ``ValueError`` naming both sides when the file's networks do not fit. A file
+    trained on a shorter privileged state is widened (:func:`widen_state_inputs`); one trained by DAgger keeps this
+    run's ``init_log_std`` (DAgger fits the mean alone)."""
     data = load_checkpoint(path, kind=POLICY_FORMAT)
     trained, ours = learner_config(data).model, learner.cfg.model
     fields = ["obs_mode", "network", "frame_stack", "asymmetric_critic"]
@@ -111,5 +113,24 @@ def init_from_policy(path: str | Path, learner: Learner, env_cfg: EnvConfig) -> 
         mismatched.append(f"image_size={size} (this run: {env_cfg.image_size})")
     if mismatched:
         raise ValueError(f"--init-policy {path} was trained with {', '.join(mismatched)}")
-    learner.model.load_state_dict(network_weights(data))
+    weights = widen_state_inputs(network_weights(data), learner.model.state_dim)
+    if learner_config(data).dagger.teacher == "expert":  # DAgger never trains the std: keep this run's initial one
+        weights["log_std"] = learner.model.log_std.detach().clone()
+    learner.model.load_state_dict(weights)
     return {"path": str(path), "env_steps": int(data.get("env_steps", 0))}
+
+
+def widen_state_inputs(weights: dict[str, torch.Tensor], state_dim: int | None) -> dict[str, torch.Tensor]:
+    """``weights`` of a network trained on fewer privileged-state entries (the layout grows at its end) made to read
+    ``state_dim``: zero weights for the new entries and a unit normaliser, so the network computes what it did."""
+    widened = dict(weights)
+    for name in ("actor_trunk.0.weight", "critic_trunk.0.weight"):
+        w = weights.get(name)
+        if w is not None and state_dim is not None and w.shape[1] < state_dim:
+            widened[name] = torch.cat([w, w.new_zeros(w.shape[0], state_dim - w.shape[1])], dim=1)
+    mean, var = weights.get("normalizers.state.mean"), weights.get("normalizers.state.var")
+    if mean is not None and var is not None and state_dim is not None and mean.shape[0] < state_dim:
+        extra = state_dim - mean.shape[0]
+        widened["normalizers.state.mean"] = torch.cat([mean, mean.new_zeros(extra)])
+        widened["normalizers.state.var"] = torch.cat([var, var.new_ones(extra)])
+    return widened

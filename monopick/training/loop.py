@@ -10,14 +10,17 @@ A run lives in one folder (``RunSpec.out``)::
     policy.pt            the final policy alone (networks and configs): small, for ``monopick eval``
     reward.png, losses.png   the paper's Figures 5 and 6 for this run
 
-Checkpoints are written every ``checkpoint_every`` iterations, at the end, and on Ctrl-C. Resuming from one
-continues exactly: the next iteration is the one an uninterrupted run would have made. Under ``torchrun`` every rank
-runs the loop with its own envs (seed + rank) on its own GPU; rank 0 alone logs, plots and writes the policy.
+Checkpoints are written every ``checkpoint_every`` iterations, at the end, and after Ctrl-C has let the iteration
+under way finish (:class:`DeferredInterrupt`). Resuming from one continues exactly: the next iteration is the one
+an uninterrupted run would have made. Under ``torchrun`` every rank runs the loop with its own envs (seed + rank) on
+its own GPU; rank 0 alone logs, plots and writes the policy.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import signal
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -118,7 +121,8 @@ def train_run(spec: RunSpec, resumed: dict[str, Any] | None = None) -> Path:
             "iterations": spec.iterations,
             "env_steps": runner.env_steps,
             "wall_s": time.perf_counter() - started,
-            "env_config": env_config_dict(env_cfg),
+            # the run's own config, not this rank's (seed + rank, its device): a resume applies the rank again
+            "env_config": env_config_dict(spec.env),
             "ppo_config": cfg.to_flat(),
             "learner": learner.state_dict(),
             "env_state": env.state_dict(),
@@ -134,38 +138,30 @@ def train_run(spec: RunSpec, resumed: dict[str, Any] | None = None) -> Path:
     )
     iteration = start_iteration
     deadline = None if spec.max_minutes is None else time.perf_counter() + 60.0 * spec.max_minutes
+    interrupt = DeferredInterrupt()
     try:
-        for iteration in progress:
-            if deadline is not None and distributed.agree_any(
-                time.perf_counter() > deadline, env_cfg.resolved_device()
-            ):
-                break
-            metrics = runner.train_iteration()
-            if (iteration + 1) % spec.checkpoint_every == 0:
-                save(iteration + 1)
-            if log is None:
-                continue
-            ranks = distributed.world_size()
-            row = row_from_metrics(iteration + 1, runner.env_steps * ranks, time.perf_counter() - started, metrics)
-            row["steps_per_s"] *= ranks
-            log.write(row)
-            progress.set_postfix(
-                sps=f"{row['steps_per_s']:.0f}", reward=f"{row['episode_reward']:.1f}", stack=f"{row['stack_rate']:.2f}"
-            )
-            steps_done = runner.env_steps // env.num_envs
-            every = spec.watch
-            watched = bool(every) and steps_done // every > (steps_done - cfg.update.horizon) // every
-            if watched and not spec.watch_video:
-                save_png(
-                    mosaic(runner.obs["rgb"][:, -3:]), spec.out / "watch" / f"mosaic_{steps_done:07d}.png", scale=2
-                )
-        else:
-            iteration = spec.iterations
-    except KeyboardInterrupt:
-        save(iteration)
+        with interrupt:
+            for iteration in progress:
+                over_time = deadline is not None and time.perf_counter() > deadline
+                if distributed.agree_any(over_time or interrupt.requested, env_cfg.resolved_device()):
+                    break
+                metrics = runner.train_iteration()
+                if (iteration + 1) % spec.checkpoint_every == 0:
+                    save(iteration + 1)
+                if log is not None:
+                    _log_iteration(log, progress, iteration, runner, metrics, started)
+                steps_done = runner.env_steps // env.num_envs
+                every = spec.watch
+                watched = bool(every) and steps_done // every > (steps_done - cfg.update.horizon) // every
+                if watched and not spec.watch_video and leader:
+                    picture = mosaic(runner.obs["rgb"][:, -3:])
+                    save_png(picture, spec.out / "watch" / f"mosaic_{steps_done:07d}.png", scale=2)
+            else:
+                iteration = spec.iterations
+    except KeyboardInterrupt:  # a second Ctrl-C: stop now, mid-iteration, keeping the last checkpoint written
         if log is not None:
             log.close()
-        print(f"\ninterrupted: checkpoint saved at iteration {iteration} in {path}; --resume continues")
+        print(f"\nstopped: nothing saved for the unfinished iteration; {path} holds the last checkpoint")
         raise SystemExit(130) from None
     save(iteration)
     if not leader:
@@ -175,5 +171,43 @@ def train_run(spec: RunSpec, resumed: dict[str, Any] | None = None) -> Path:
     plots = plot_run(spec.out)
     steps_total = runner.env_steps * distributed.world_size()
     ended = "done" if iteration == spec.iterations else f"time limit (--resume continues to {spec.iterations})"
+    ended = "interrupted (--resume continues)" if interrupt.requested else ended
     print(f"{ended}: {iteration} iterations, {steps_total} env steps; {spec.out} ({', '.join(p.name for p in plots)})")
+    if interrupt.requested:
+        raise SystemExit(130)
     return spec.out
+
+
+def _log_iteration(log: MetricLog, progress: tqdm, iteration: int, runner: Any, metrics: dict, started: float) -> None:
+    """The CSV / TensorBoard row of a finished iteration and the progress bar's figures (rank 0)."""
+    ranks = distributed.world_size()
+    row = row_from_metrics(iteration + 1, runner.env_steps * ranks, time.perf_counter() - started, metrics)
+    row["steps_per_s"] *= ranks
+    log.write(row)
+    progress.set_postfix(
+        sps=f"{row['steps_per_s']:.0f}", reward=f"{row['episode_reward']:.1f}", stack=f"{row['stack_rate']:.2f}"
+    )
+
+
+class DeferredInterrupt:
+    """Inside ``with``: the first Ctrl-C (SIGINT) only sets :attr:`requested`, so the loop finishes the iteration
+    under way and saves a checkpoint of whole iterations; a second one raises ``KeyboardInterrupt`` at once."""
+
+    def __init__(self) -> None:
+        self.requested = False
+        self._previous: Any = None
+
+    def _handle(self, signum: int, frame: Any) -> None:
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+        print("\nCtrl-C: finishing this iteration, then saving (Ctrl-C again stops at once, unsaved)", flush=True)
+
+    def __enter__(self) -> DeferredInterrupt:
+        if threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGINT, self._handle)
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)

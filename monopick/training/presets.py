@@ -15,7 +15,7 @@ PRESETS: dict[str, dict[str, Any]] = {
     },
     "cpu-state": {
         "doc": "the privileged MLP baseline on 8 CPU envs",
-        "env": {"num_envs": 8, "image_size": 8, "device": "cpu"},
+        "env": {"num_envs": 8, "renderer": "none", "device": "cpu"},
         "ppo": {"obs_mode": "state", "horizon": 16, "num_minibatches": 2},
         "iterations": 50,
     },
@@ -35,16 +35,38 @@ PRESETS: dict[str, dict[str, Any]] = {
     "gpu-state": {
         "doc": "PPO on the privileged state (cube centres) on 4096 GPU envs, with the settings that made PPO grasp "
         "on 128 and 512 CPU envs: r_dis gain alpha 2, initial log-std -1, fixed lr 3e-4",
-        "env": {"num_envs": 4096, "image_size": 8, "validate_actions": False, "reward_alpha": 2.0},
+        "env": {"num_envs": 4096, "renderer": "none", "validate_actions": False, "reward_alpha": 2.0},
         "ppo": {"obs_mode": "state", "init_log_std": -1.0, "lr_schedule": "fixed", "lr": 3e-4},
         "iterations": 1000,
     },
     "ppo-state": {
-        "doc": "PPO on the privileged state on 4096 GPU envs with the reward and action settings that grasped most "
-        "often on 128 CPU envs (issue #23): r_dis gain alpha 0.5, a success bonus, finer steps (3 cm, 0.15 rad)",
+        "doc": "PPO from scratch on the privileged state, the task made learnable (issue #29): no camera, 20 Hz policy "
+        "(physics at 120 Hz, 5 solver / 4 line-search iterations), 4 s episodes, moves of up to 0.5 m/s (faster "
+        "random moves shake a held cube loose) and turns about the vertical alone, the staged reward with a settled "
+        "stack, 30 % of episodes begin with the cube in the gripper, gamma 0.97; 4096 GPU envs (on 2 CPU cores: "
+        "--device cpu --num-envs 128 --gpus 2)",
         "env": {
             "num_envs": 4096,
-            "image_size": 8,
+            "renderer": "none",
+            "validate_actions": False,
+            "policy_rate": 20.0,
+            "episode_seconds": 4.0,
+            "action_speed": (0.5, 0.5, 0.5, 0.0, 0.0, 3.0),
+            "solver_iterations": 5,
+            "solver_ls_iterations": 4,
+            "reward": "staged",
+            "success_settle_steps": 3,
+            "grasped_starts": 0.3,
+        },
+        "ppo": {"obs_mode": "state", "init_log_std": -1.0, "lr_schedule": "fixed", "lr": 3e-4, "gamma": 0.97},
+        "iterations": 3000,
+    },
+    "ppo-state-paper": {
+        "doc": "the reference for ppo-state: the same PPO on the paper's task (Algorithm 3 reward, 60 Hz, 300-step "
+        "episodes, no grasped starts) with issue #23's settings (alpha 0.5, success bonus, 3 cm steps), no camera",
+        "env": {
+            "num_envs": 4096,
+            "renderer": "none",
             "validate_actions": False,
             "reward_alpha": 0.5,
             "success_bonus": True,
@@ -102,7 +124,7 @@ PRESETS: dict[str, dict[str, Any]] = {
     "paper-state": {
         "doc": "the privileged MLP baseline (cube centres), distilled from the scripted expert by DAgger on 1024 "
         "envs; a quarter of them stays with the expert",
-        "env": {"num_envs": 1024, "image_size": 8, "validate_actions": False},
+        "env": {"num_envs": 1024, "renderer": "none", "validate_actions": False},
         "ppo": {
             "obs_mode": "state",
             "teacher": "expert",
