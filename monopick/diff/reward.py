@@ -39,6 +39,9 @@ class _Reward(TapedOp):
         terms = RewardTerms()
         for name, array in outputs.items():
             setattr(terms, name, array)
+        # the env's grasp test needs the fingers, which these points lack: a placeholder the kernel leaves alone
+        n = views["points"].shape[0]
+        terms.grasping = wp.zeros(n, dtype=wp.bool, device=views["points"].device)
         wp.launch(reward_of_points, dim=views["points"].shape[0], inputs=[views["points"], self.params],
                   outputs=[terms])  # fmt: skip
 
