@@ -14,8 +14,15 @@ MARGIN = 0.07
 """Mean per-step reward must rise by at least this much (it starts near 0.10 with this reward gain)."""
 
 
-def test_reach_reward_rises_within_a_cpu_budget():
+def metric_per_iteration(env_cfg: EnvConfig, learner: dict, metric: str, iterations: int) -> list[float]:
+    """PPO on a fresh env of ``env_cfg`` with the flat learner settings ``learner``: ``metric`` of each iteration."""
     torch.set_num_threads(1)
+    env = PickPlaceEnv(env_cfg)
+    runner = Runner(env, Learner.from_env(TrainConfig.from_flat(learner), env))
+    return [runner.train_iteration()[metric] for _ in range(iterations)]
+
+
+def test_reach_reward_rises_within_a_cpu_budget():
     cfg = EnvConfig(
         num_envs=16,
         device="cpu",
@@ -25,10 +32,8 @@ def test_reach_reward_rises_within_a_cpu_budget():
         reward_alpha=0.5,  # shaping that reaches across the table: r_dis ~ 0.1 at the start pose
         reward_weights=(1.0, 0.0, 0.0, 0.0),
     )
-    env = PickPlaceEnv(cfg)
-    cfg = TrainConfig.from_flat(dict(obs_mode="state", horizon=16, num_minibatches=2, mini_epochs=4, lr=1e-3))
-    runner = Runner(env, Learner.from_env(cfg, env))
-    rewards = [runner.train_iteration()["episode/reward_mean"] for _ in range(ITERATIONS)]
+    learner = dict(obs_mode="state", horizon=16, num_minibatches=2, mini_epochs=4, lr=1e-3)
+    rewards = metric_per_iteration(cfg, learner, "episode/reward_mean", ITERATIONS)
     first = sum(rewards[:WINDOW]) / WINDOW
     last = sum(rewards[-WINDOW:]) / WINDOW
     assert last > first + MARGIN, (first, last)
@@ -49,7 +54,6 @@ def test_ppo_learns_to_carry_a_grasped_cube_over_the_purple_one_under_the_staged
     stays at 0 (checked by hand against a kernel with the stages swapped)."""
     from monopick.scene import SceneSpec
 
-    torch.set_num_threads(1)
     cfg = EnvConfig(
         num_envs=32,
         device="cpu",
@@ -67,13 +71,9 @@ def test_ppo_learns_to_carry_a_grasped_cube_over_the_purple_one_under_the_staged
         solver_ls_iterations=4,
         scene=SceneSpec(default_arm_q=CARRY_START_ARM_Q),
     )
-    env = PickPlaceEnv(cfg)
-    learner_cfg = TrainConfig.from_flat(
-        dict(obs_mode="state", horizon=15, num_minibatches=2, mini_epochs=5, lr=1e-3, init_log_std=-1.0,
-             lr_schedule="fixed", gamma=0.95)
-    )  # fmt: skip
-    runner = Runner(env, Learner.from_env(learner_cfg, env))
-    rates = [runner.train_iteration()["episode/grasped_start_lifted_aligned_rate"] for _ in range(CARRY_ITERATIONS)]
+    learner = dict(obs_mode="state", horizon=15, num_minibatches=2, mini_epochs=5, lr=1e-3, init_log_std=-1.0,
+                   lr_schedule="fixed", gamma=0.95)  # fmt: skip
+    rates = metric_per_iteration(cfg, learner, "episode/grasped_start_lifted_aligned_rate", CARRY_ITERATIONS)
 
     def mean(values):
         seen = [v for v in values if v == v]  # iterations in which no grasped-start episode ended give NaN
