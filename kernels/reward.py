@@ -42,6 +42,8 @@ class RewardParams:
     """Grasping: the white-cube centre is at most this far from the grip site [m] ..."""
     finger_open: float
     """... and the fingers (each 0 .. finger_open [m]) are closed on it."""
+    release_distance: float
+    """A stack counts once the grip site is this far from the white cube [m] (``EnvConfig.release_distance``)."""
     kind: int
     """Index of the reward in :data:`REWARD_KINDS`."""
 
@@ -157,8 +159,10 @@ def staged_reward(
       ``D_ac + D_ad``, the finger tips' distances to the white cube);
     - carry (grasping): ``s = 2 + 1 - tanh(3 |p_a - g|)`` in [2, 3], ``g`` the white cube's centre when it rests
       on the purple one (lifting and aligning are one distance);
-    - place (the stack pose of Algorithm 3 reached, held or not): ``s = 4 + released + 1 - tanh(10 v_a)`` in
-      [4, 6]: let go (:func:`release_fraction`) and keep the cube still (``v_a`` its speed [m/s]).
+    - place (the stack pose of Algorithm 3 reached, held or not):
+      ``s = 4 + (released + clip(D_ae / release_distance, 0, 1)) / 2 + 1 - tanh(10 v_a)`` in [4, 6]: open the
+      fingers (:func:`release_fraction`), back the hand off to where the episode counts the stack (``D_ae``), and
+      keep the cube still (``v_a`` its speed [m/s]); ``s = 6`` is exactly the episode's success test, held.
 
     Every step costs ``(6 - s) / 6``; only the stack, which ends the episode, stops the cost, so stacking sooner is
     always the better return and no stage pays for waiting in it."""
@@ -167,7 +171,8 @@ def staged_reward(
         goal = p_b + wp.vec3(0.0, 0.0, 0.5 * (p.white_size + p.purple_size))
         s = 3.0 - wp.tanh(STAGED_CARRY_GAIN * wp.length(p_a - goal))
     if stack_pose_reached(p_a, p_b, p):
-        s = 5.0 + released - wp.tanh(STAGED_REST_GAIN * white_speed)
+        backed_off = wp.clamp(wp.length(p_a - p_e) / p.release_distance, 0.0, 1.0)
+        s = 5.0 + 0.5 * (released + backed_off) - wp.tanh(STAGED_REST_GAIN * white_speed)
     return (s - 6.0) / 6.0
 
 

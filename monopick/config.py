@@ -10,6 +10,7 @@ import warp as wp
 from .appearance import PERTURBATIONS
 from .camera import RENDERERS
 from .kernels.reward import REWARD_KINDS as REWARDS
+from .physics import PHYSICS_BACKENDS
 from .scene import SceneSpec
 
 MAX_IMAGE_SIZE = 1024
@@ -72,6 +73,13 @@ class EnvConfig:
     action_speed: tuple[float, float, float, float, float, float] = (6.0, 6.0, 6.0, 30.0, 30.0, 30.0)
     """Grip-site speed at action 1 with ``policy_rate`` (m/s, m/s, m/s, rad/s, rad/s, rad/s): ``action_scale`` is
     this divided by the rate (the default is the paper's 0.1 m and 0.5 rad per step at 60 Hz)."""
+    physics_backend: str = "mujoco-warp"
+    """``"mujoco-warp"``: Newton's MuJoCo-Warp solver, every world in one batch on the env's device (GPU or CPU);
+    ``"mujoco-c"`` (experimental): the same MuJoCo model stepped by MuJoCo's C library, one world at a time on CPU
+    threads (CPU only; about 8x faster there: benchmarks/RESULTS.md). Contacts, drives and solver settings are the
+    same, but a firm grasp is unstable under it (:class:`monopick.physics.MuJoCoCPhysics`)."""
+    physics_threads: int = 0
+    """CPU threads of the ``"mujoco-c"`` backend; 0: torch's thread count (one per process under ``--gpus N``)."""
     solver_iterations: int = 20
     """MuJoCo-Warp's constraint solver iterations per substep (``benchmarks.fidelity`` trades them for speed)."""
     solver_ls_iterations: int = 10
@@ -192,6 +200,17 @@ class EnvConfig:
             raise ValueError(f"EnvConfig.grasped_starts must be in [0, 1), got {self.grasped_starts}")
         if self.success_settle_steps < 0:
             raise ValueError(f"EnvConfig.success_settle_steps must be >= 0, got {self.success_settle_steps}")
+        if self.physics_backend not in PHYSICS_BACKENDS:
+            raise ValueError(
+                f"EnvConfig.physics_backend must be one of {PHYSICS_BACKENDS}, got {self.physics_backend!r}"
+            )
+        if self.physics_backend == "mujoco-c" and self.resolved_device() != "cpu":
+            raise ValueError(
+                f"EnvConfig.physics_backend='mujoco-c' runs on the CPU, this env is on {self.resolved_device()!r}: "
+                "use device='cpu' or physics_backend='mujoco-warp'"
+            )
+        if self.physics_threads < 0:
+            raise ValueError(f"EnvConfig.physics_threads must be >= 0, got {self.physics_threads}")
         if self.renderer not in RENDERERS:
             raise ValueError(f"EnvConfig.renderer must be one of {RENDERERS}, got {self.renderer!r}")
         looks = ("none", *PERTURBATIONS)

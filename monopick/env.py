@@ -52,7 +52,7 @@ from .kernels.observe import STATE_DIM, gather_observations
 from .kernels.reset import mask_articulations, place_in_gripper, reset_worlds
 from .kernels.reward import compute_reward
 from .kinematics import GripKinematics
-from .physics import Physics
+from .physics import make_physics
 from .scene import build_scene, default_joint_q
 
 ACTION_DIM = 7
@@ -84,16 +84,17 @@ class PickPlaceEnv:
         with wp.ScopedDevice(self.wp_device):
             self.model, self.index = build_scene(cfg.num_envs, cfg.scene, device=self.wp_device)
             self.layout = self.index.layout()
-            self.physics = Physics(
-                self.model, cfg.policy_dt, cfg.physics_substeps, iterations=cfg.solver_iterations,
-                ls_iterations=cfg.solver_ls_iterations, integrator=cfg.solver_integrator, cone=cfg.solver_cone,
+            self.physics = make_physics(
+                cfg.physics_backend, self.model, cfg.policy_dt, cfg.physics_substeps, threads=cfg.physics_threads,
+                iterations=cfg.solver_iterations, ls_iterations=cfg.solver_ls_iterations,
+                integrator=cfg.solver_integrator, cone=cfg.solver_cone,
             )  # fmt: skip
             self.state, self.control = self.physics.state, self.physics.control
             camera = cfg.renderer != "none"
             self.buffers = EnvBuffers(cfg.num_envs, cfg.image_size, cfg.depth, self.device, camera=camera)
             self.obs, self.info = self.buffers.obs, self.buffers.info
             # MuJoCo-Warp ORs each world's overflows into its own array: info reads it without a copy
-            self.info["solver_overflow"] = wp.to_torch(self.physics.solver.mjw_data.overflow)
+            self.info["solver_overflow"] = wp.to_torch(self.physics.overflow)
             n, idx = cfg.num_envs, self.index
             # Zero-copy torch views of Newton's flat joint arrays, one row per world.
             self.joint_q = wp.to_torch(self.state.joint_q).view(n, idx.coords_per_world)

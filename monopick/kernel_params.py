@@ -27,6 +27,7 @@ def reward_params(cfg: EnvConfig) -> RewardParams:
     p.stack_xy_tol, p.stack_z_tol = cfg.stack_xy_tol, cfg.stack_z_tol
     p.w_dis, p.w_lif, p.w_ali, p.w_sta = cfg.reward_weights
     p.grasp_distance, p.finger_open = cfg.hold_distance, spec.finger_open
+    p.release_distance = cfg.release_distance
     p.kind = REWARD_KINDS.index(cfg.reward)
     return p
 

@@ -1,20 +1,37 @@
-"""Physics of the environment: Newton's model, state and control stepped by the MuJoCo-Warp solver.
+"""Physics of the environment: Newton's model, state and control stepped by MuJoCo, on one of two backends
+(``EnvConfig.physics_backend``):
 
-One policy step is ``substeps`` solver steps of ``policy_dt / substeps`` each, in place on one state. On a GPU they
-are captured once as a CUDA graph and replayed, so a policy step's physics costs one launch.
+- ``"mujoco-warp"`` (:class:`Physics`): Newton's MuJoCo-Warp solver, all worlds in one batch on the Warp device. On
+  a GPU the substeps are captured once as a CUDA graph and replayed, so a policy step's physics costs one launch.
+- ``"mujoco-c"`` (:class:`MuJoCoCPhysics`, CPU only): the same MuJoCo model (Newton's conversion of one world)
+  stepped by MuJoCo's C library, one ``MjData`` per world, on CPU threads. On a CPU, MuJoCo-Warp pays a kernel
+  launch per stage of every substep and runs each on one core; the C library pays neither.
+
+One policy step is ``substeps`` solver steps of ``policy_dt / substeps`` each, in place on one Newton state.
 """
 
 from __future__ import annotations
 
+import warnings
+from concurrent.futures import ThreadPoolExecutor
+
+import mujoco
 import mujoco_warp
 import newton
+import numpy as np
+import torch
 import warp as wp
 from newton.solvers import SolverMuJoCo
+
+from .kernels.mujoco_coords import mujoco_to_newton, newton_to_mujoco
+
+PHYSICS_BACKENDS = ("mujoco-warp", "mujoco-c")
+"""``EnvConfig.physics_backend`` values: :class:`Physics` and :class:`MuJoCoCPhysics`."""
 
 
 def make_solver(
     model: newton.Model, use_mujoco_cpu: bool = False, iterations: int = 20, ls_iterations: int = 10,
-    integrator: str = "implicitfast", cone: str = "elliptic",
+    integrator: str = "implicitfast", cone: str = "elliptic", separate_worlds: bool | None = None,
 ) -> SolverMuJoCo:  # fmt: skip
     """Newton's MuJoCo solver as this scene needs it: elliptic friction cones with a high impedance ratio hold a
     grasp without slip; contact and constraint budgets per world fit two cubes, two fingers and the table. The
@@ -30,6 +47,7 @@ def make_solver(
         ls_iterations=ls_iterations,
         nconmax=64,
         njmax=256,
+        separate_worlds=separate_worlds,
     )
     if solver.mjw_model is not None:
         # The solver and its line search sometimes stop at their iteration limits while a grasp is squeezed or
@@ -53,6 +71,8 @@ class Physics:
     def __init__(self, model: newton.Model, policy_dt: float, substeps: int, **solver_settings) -> None:
         self.model = model
         self.solver = make_solver(model, **solver_settings)
+        self.overflow = self.solver.mjw_data.overflow
+        """(N,) int32: each world's MuJoCo-Warp overflows (``mujoco_warp.OverflowType`` bits) ORed over its life."""
         self.state = model.state()
         self.control = model.control()
         self.substeps = substeps
@@ -91,3 +111,153 @@ class Physics:
 
         collect("solver", self.solver.mjw_data)
         return arrays
+
+
+class MuJoCoCPhysics:
+    """:class:`Physics` on MuJoCo's C library: the same interface (``state``, ``control``, :meth:`step`,
+    :meth:`arrays`, ``overflow``), the CPU only.
+
+    Newton converts one world into MuJoCo's model (``SolverMuJoCo(use_mujoco_cpu=True)``: the same bodies, contacts,
+    drives, gravity compensation and solver options as MuJoCo-Warp's); every world steps its own ``MjData`` from
+    Newton's state, and writes its coordinates back into it; forward kinematics then gives the body poses. The
+    solver's warm starts persist per world, as in MuJoCo-Warp. A world whose step MuJoCo finds unstable (it resets
+    such a world itself) comes back with non-finite coordinates, so the env truncates and counts it like any
+    blown-up world.
+
+    **Experimental**: on the same model MuJoCo C and MuJoCo-Warp agree step for step until the fingers squeeze the
+    white cube, and then part: under MuJoCo C a firm grasp spins the cube out of the fingers within a few steps
+    (Newton's own ``use_mujoco_cpu=True`` solver does the same), so the scripted expert, tuned on MuJoCo-Warp, does
+    not stack on it. It is for reach, push and speed research until that is understood (benchmarks/RESULTS.md).
+
+    Args:
+        threads: CPU threads stepping the worlds (MuJoCo releases Python's lock while it steps); 0: torch's.
+    """
+
+    warned = False
+
+    def __init__(
+        self, model: newton.Model, policy_dt: float, substeps: int, threads: int = 0, **solver_settings
+    ) -> None:
+        if model.device.is_cuda:
+            raise ValueError("the mujoco-c physics backend runs on the CPU; use mujoco-warp on a GPU")
+        if not MuJoCoCPhysics.warned:
+            MuJoCoCPhysics.warned = True
+            warnings.warn(
+                "physics_backend='mujoco-c' is experimental: grasps of this scene are unstable under MuJoCo C "
+                "(see MuJoCoCPhysics)", stacklevel=3,
+            )  # fmt: skip
+        self.model = model
+        self.substeps = substeps
+        self.substep_dt = policy_dt / substeps
+        self.state = model.state()
+        self.control = model.control()
+        template = make_solver(model, use_mujoco_cpu=True, separate_worlds=True, **solver_settings)
+        self.mj_model = template.mj_model
+        self.mj_model.opt.timestep = self.substep_dt
+        n, m = model.world_count, self.mj_model
+        layout = self._layout(model, m)
+        self._free_coords, self._free_dofs, self._ctrl_coord, self._ctrl_dof, self._ctrl_velocity = layout
+        f64 = wp.float64
+        self.qpos = wp.zeros((n, m.nq), dtype=f64, device="cpu")
+        self.qvel = wp.zeros((n, m.nv), dtype=f64, device="cpu")
+        self.ctrl = wp.zeros((n, m.nu), dtype=f64, device="cpu")
+        self.warmstart = wp.zeros((n, m.nv), dtype=f64, device="cpu")
+        """(N, nv): each world's solver warm start (``MjData.qacc_warmstart``), part of the checkpointed state."""
+        self.overflow = wp.zeros(n, dtype=wp.int32, device="cpu")
+        """(N,) int32, always 0: MuJoCo C grows its buffers instead of overflowing them."""
+        self._check_layout(template)
+        self._datas = [mujoco.MjData(m) for _ in range(n)]
+        self._views = (self.qpos.numpy(), self.qvel.numpy(), self.ctrl.numpy(), self.warmstart.numpy())
+        threads = min(threads or torch.get_num_threads(), n)
+        self._chunks = np.array_split(np.arange(n), threads)
+        self._pool = ThreadPoolExecutor(threads) if threads > 1 else None
+
+    @staticmethod
+    def _layout(model: newton.Model, m: mujoco.MjModel) -> tuple[wp.array, ...]:
+        """Free joints' first coordinate and dof in a world, and each actuator's joint (coordinate, dof) and kind."""
+        free = [j for j in range(m.njnt) if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE]
+        if m.nq != model.joint_coord_count // model.world_count or m.nv != model.joint_dof_count // model.world_count:
+            raise RuntimeError("mujoco-c backend: MuJoCo's model has other coordinates than a Newton world")
+        if np.abs(m.body_ipos[m.jnt_bodyid[free]]).max(initial=0.0) > 1e-9:
+            raise RuntimeError("mujoco-c backend: free bodies are expected to have their centre of mass at the origin")
+        if np.any(m.actuator_trntype != mujoco.mjtTrn.mjTRN_JOINT):
+            raise RuntimeError("mujoco-c backend: only joint actuators are mapped")
+        ctrl_joint = m.actuator_trnid[:, 0]
+        # A position drive pulls towards its target (bias -kp q); a velocity drive's bias is -kd qdot alone.
+        ctrl_velocity = m.actuator_biasprm[:, 1] == 0.0
+        as_wp = lambda values, dtype: wp.array(np.asarray(values), dtype=dtype, device="cpu")  # noqa: E731
+        return (
+            as_wp(m.jnt_qposadr[free], int), as_wp(m.jnt_dofadr[free], int),
+            as_wp(m.jnt_qposadr[ctrl_joint], int), as_wp(m.jnt_dofadr[ctrl_joint], int), as_wp(ctrl_velocity, wp.bool),
+        )  # fmt: skip
+
+    def _check_layout(self, template: SolverMuJoCo) -> None:
+        """Each MuJoCo joint sits at its Newton joint's coordinate, and the cubes' free joints convert to MuJoCo's
+        rest pose (``qpos0``, the bodies' initial poses) by this backend's conventions."""
+        model, m = self.model, self.mj_model
+        moving = [j for j in range(model.joint_count // model.world_count) if model.joint_dof_dim.numpy()[j].sum()]
+        starts, labels = model.joint_q_start.numpy(), model.joint_label
+        newton_at = {int(starts[j]): labels[j].rsplit("/", 1)[-1] for j in moving}
+        for j in range(m.njnt):
+            if not m.joint(j).name.endswith(newton_at.get(int(m.jnt_qposadr[j]), "\0")):
+                raise RuntimeError(f"mujoco-c backend: MuJoCo joint {m.joint(j).name!r} is not at its Newton joint")
+        self._to_mujoco()
+        free_coords = self._free_coords.numpy()
+        cube_coords = np.concatenate([np.arange(c, c + 7) for c in free_coords])
+        if not np.allclose(self.qpos.numpy()[0, cube_coords], m.qpos0[cube_coords], atol=1e-6):
+            raise RuntimeError("mujoco-c backend: the free joints do not convert to MuJoCo's qpos")
+
+    def _to_mujoco(self) -> None:
+        s, c = self.state, self.control
+        wp.launch(
+            newton_to_mujoco, dim=self.model.world_count,
+            inputs=[s.joint_q, s.joint_qd, c.joint_target_q, c.joint_target_qd, self._free_coords, self._free_dofs,
+                    self._ctrl_coord, self._ctrl_dof, self._ctrl_velocity],
+            outputs=[self.qpos, self.qvel, self.ctrl], device="cpu",
+        )  # fmt: skip
+
+    def _step_worlds(self, worlds: np.ndarray) -> None:
+        qpos, qvel, ctrl, warmstart = self._views
+        m, unstable = self.mj_model, mujoco.mjtWarning.mjWARN_BADQACC
+        for w in worlds:
+            d = self._datas[w]
+            d.qpos[:], d.qvel[:], d.ctrl[:], d.qacc_warmstart[:] = qpos[w], qvel[w], ctrl[w], warmstart[w]
+            resets = d.warning[unstable].number
+            mujoco.mj_step(m, d, self.substeps)
+            qpos[w], qvel[w], warmstart[w] = d.qpos, d.qvel, d.qacc_warmstart
+            if d.warning[unstable].number != resets:
+                qpos[w] = np.nan
+
+    def step(self) -> None:
+        """Advance the state by one policy step under the current control targets."""
+        self._to_mujoco()
+        if self._pool is None:
+            self._step_worlds(self._chunks[0])
+        else:
+            list(self._pool.map(self._step_worlds, self._chunks))
+        s = self.state
+        wp.launch(
+            mujoco_to_newton, dim=self.model.world_count,
+            inputs=[self.qpos, self.qvel, self._free_coords, self._free_dofs], outputs=[s.joint_q, s.joint_qd],
+            device="cpu",
+        )  # fmt: skip
+        newton.eval_fk(self.model, s.joint_q, s.joint_qd, s)
+
+    def arrays(self) -> dict[str, wp.array]:
+        """Every array the next :meth:`step` reads, by name (as :meth:`Physics.arrays`): Newton's state and drive
+        targets and each world's warm start."""
+        arrays = {f"state.{k}": getattr(self.state, k) for k in ("joint_q", "joint_qd", "body_q", "body_qd")}
+        arrays.update({f"control.{k}": getattr(self.control, k) for k in ("joint_target_q", "joint_target_qd")})
+        arrays["solver.qacc_warmstart"] = self.warmstart
+        return arrays
+
+
+def make_physics(
+    backend: str, model: newton.Model, policy_dt: float, substeps: int, threads: int = 0, **solver_settings
+) -> Physics | MuJoCoCPhysics:
+    """The physics of ``backend`` (one of :data:`PHYSICS_BACKENDS`)."""
+    if backend == "mujoco-c":
+        return MuJoCoCPhysics(model, policy_dt, substeps, threads=threads, **solver_settings)
+    if backend != "mujoco-warp":
+        raise ValueError(f"physics backend must be one of {PHYSICS_BACKENDS}, got {backend!r}")
+    return Physics(model, policy_dt, substeps, **solver_settings)

@@ -48,7 +48,7 @@ def trained_image_size(name: str | None) -> int | None:
 
 RUN_FIELDS = (
     "num_envs", "device", "seed", "image_size", "renderer", "appearance", "grasped_starts", "validate_actions",
-    "autoreset", "depth", "shadows",
+    "autoreset", "depth", "shadows", "physics_backend", "physics_threads",
 )  # fmt: skip
 """Env settings of a training run that are not the task a policy learned: an evaluation chooses its own."""
 

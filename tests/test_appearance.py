@@ -49,7 +49,7 @@ def test_an_empty_look_and_neutral_values_render_the_plain_image(scene):
 
 def test_zoom_equals_a_camera_of_the_narrower_field_of_view(scene, rng):
     model, body_q, poses = scene
-    zoom = float(rng.uniform(1.05, 1.3))
+    zoom = float(rng.uniform(1.1, 1.3))  # a 5 % zoom can move fewer pixels than the threshold below
     look = RayCastCamera(model, SIZE, SIZE, 75.0).plain_look()
     look.zoom = wp.full(N, zoom, dtype=float)
     zoomed = render(RayCastCamera(model, SIZE, SIZE, 75.0), body_q, poses, look)

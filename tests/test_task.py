@@ -37,7 +37,8 @@ def staged_reference(p, fingers, speed, cfg):
     released = np.clip((gap - s_a) / (2 * cfg.scene.finger_open - s_a), 0, 1)
     s = 1 - np.tanh(0.5 * (dist(a, c) + dist(a, d) + 3 * dist(a, e)))
     s = np.where(grasping, 3 - np.tanh(3 * dist(a, goal)), s)
-    s = np.where(placed, 5 + released - np.tanh(10 * speed), s)
+    backed_off = np.clip(dist(a, e) / cfg.release_distance, 0, 1)
+    s = np.where(placed, 5 + (released + backed_off) / 2 - np.tanh(10 * speed), s)
     return (s - 6) / 6, grasping, placed
 
 
@@ -59,7 +60,9 @@ def random_scenes(rng, n, cfg):
 
 
 def test_staged_reward_and_grasp_test_match_a_float64_reference(rng):
-    cfg = EnvConfig(reward="staged", hold_distance=0.015 + 0.01 * rng.random())
+    cfg = EnvConfig(
+        reward="staged", hold_distance=0.015 + 0.01 * rng.random(), release_distance=0.03 + 0.02 * rng.random()
+    )
     n = 1024
     p, fingers, speed = random_scenes(rng, n, cfg)
     body_q = np.zeros((n, BODIES, 7), dtype=np.float32)
