@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass, field, fields
 from typing import Any
 
@@ -77,7 +78,7 @@ class EnvConfig:
     """``"mujoco-warp"``: Newton's MuJoCo-Warp solver, every world in one batch on the env's device (GPU or CPU);
     ``"mujoco-c"`` (experimental): the same MuJoCo model stepped by MuJoCo's C library, one world at a time on CPU
     threads (CPU only; about 8x faster there: benchmarks/RESULTS.md). Contacts, drives and solver settings are the
-    same, but a firm grasp is unstable under it (:class:`monopick.physics.MuJoCoCPhysics`)."""
+    same, but grasps hold under it only at ``scene.friction`` >= 3 (:class:`monopick.physics.MuJoCoCPhysics`)."""
     physics_threads: int = 0
     """CPU threads of the ``"mujoco-c"`` backend; 0: torch's thread count (one per process under ``--gpus N``)."""
     solver_iterations: int = 20
@@ -139,9 +140,12 @@ class EnvConfig:
     max_body_speed: float = 50.0
     """A body faster than this [m/s] marks its world's physics as blown up (reset, counted)."""
     scene: SceneSpec = field(default_factory=SceneSpec)
-    """Geometry, materials and drive gains."""
+    """Geometry, materials and drive gains; a dict of :class:`SceneSpec` fields (as saved in run files, or set by
+    ``--env scene.FIELD=VALUE``) is turned into the spec with the other fields at their defaults."""
 
     def __post_init__(self) -> None:
+        if isinstance(self.scene, dict):
+            self.scene = scene_from_dict(self.scene)
         if self.policy_rate is None:
             return
         rate = float(self.policy_rate)
@@ -239,15 +243,58 @@ class EnvConfig:
                 )
 
 
+def scene_from_dict(values: dict[str, Any]) -> SceneSpec:
+    """A :class:`SceneSpec` from some of its fields (lists read back from files become tuples); ``ValueError``
+    naming a field it does not have."""
+    unknown = sorted(set(values) - {f.name for f in fields(SceneSpec)})
+    if unknown:
+        raise ValueError(f"SceneSpec has no field {unknown[0]!r}; its fields: {[f.name for f in fields(SceneSpec)]}")
+    return SceneSpec(**{k: tuple(v) if isinstance(v, list) else v for k, v in values.items()})
+
+
+def scene_overrides(scene: SceneSpec) -> dict[str, Any]:
+    """The fields of ``scene`` that differ from the default scene's (what a run file keeps)."""
+    default = SceneSpec()
+    names = [f.name for f in fields(SceneSpec)]
+    return {name: getattr(scene, name) for name in names if getattr(scene, name) != getattr(default, name)}
+
+
+def merge_env_settings(settings: dict[str, Any], pairs: Iterable[tuple[str, Any]]) -> dict[str, Any]:
+    """``settings`` (EnvConfig keyword arguments) updated by :func:`parse_env_setting` pairs; ``scene`` entries are
+    merged field by field into the scene dict, so ``scene.friction`` keeps a preset's other scene fields."""
+    merged = dict(settings)
+    for name, value in pairs:
+        if name == "scene":
+            scene = merged.get("scene", {})
+            merged["scene"] = {**(scene_overrides(scene) if isinstance(scene, SceneSpec) else scene), **value}
+        else:
+            merged[name] = value
+    return merged
+
+
 def parse_env_setting(text: str) -> tuple[str, Any]:
     """``"FIELD=VALUE"`` as an :class:`EnvConfig` field name and a value of that field's type: ``true`` / ``false``
-    for flags, comma-separated numbers for tuples (``action_scale=0.03,0.03,0.03,0.2,0.2,0.2``). ``ValueError``
-    naming the problem otherwise."""
+    for flags, comma-separated numbers for tuples (``action_scale=0.03,0.03,0.03,0.2,0.2,0.2``);
+    ``"scene.FIELD=VALUE"`` as ``("scene", {FIELD: value})`` for a :class:`SceneSpec` field (merge them with
+    :func:`merge_env_settings`). ``ValueError`` naming the problem otherwise."""
     name, sep, raw = text.partition("=")
     name = name.strip().replace("-", "_")
+    if name.startswith("scene."):
+        scene_fields = {f.name for f in fields(SceneSpec)}
+        field_name = name.removeprefix("scene.")
+        if not sep or field_name not in scene_fields:
+            raise ValueError(f"--env {text!r}: expected scene.FIELD=VALUE with FIELD one of {sorted(scene_fields)}")
+        default = getattr(SceneSpec(), field_name)
+        try:
+            value = tuple(float(x) for x in raw.split(",")) if isinstance(default, tuple) else type(default)(raw)
+        except ValueError:
+            raise ValueError(f"--env {text!r}: {raw!r} is not a {type(default).__name__}") from None
+        return "scene", {field_name: value}
     defaults = {f.name: f for f in fields(EnvConfig) if f.name != "scene"}
     if not sep or name not in defaults:
-        raise ValueError(f"--env {text!r}: expected FIELD=VALUE with FIELD one of {sorted(defaults)}")
+        raise ValueError(
+            f"--env {text!r}: expected FIELD=VALUE with FIELD one of {sorted(defaults)} or scene.FIELD=VALUE"
+        )
     default = EnvConfig().__getattribute__(name)
     try:
         if isinstance(default, bool):

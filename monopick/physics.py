@@ -25,6 +25,8 @@ from newton.solvers import SolverMuJoCo
 
 from .kernels.mujoco_coords import mujoco_to_newton, newton_to_mujoco
 
+GRASP_FRICTION_C = 3.0
+"""Friction at which the scripted expert's grasps hold under MuJoCo C (they slip at the scene's default 1)."""
 PHYSICS_BACKENDS = ("mujoco-warp", "mujoco-c")
 """``EnvConfig.physics_backend`` values: :class:`Physics` and :class:`MuJoCoCPhysics`."""
 
@@ -125,9 +127,10 @@ class MuJoCoCPhysics:
     blown-up world.
 
     **Experimental**: on the same model MuJoCo C and MuJoCo-Warp agree step for step until the fingers squeeze the
-    white cube, and then part: under MuJoCo C a firm grasp spins the cube out of the fingers within a few steps
-    (Newton's own ``use_mujoco_cpu=True`` solver does the same), so the scripted expert, tuned on MuJoCo-Warp, does
-    not stack on it. It is for reach, push and speed research until that is understood (benchmarks/RESULTS.md).
+    white cube, and then part: at the scene's friction 1, MuJoCo C lets a firm grasp slip and spin the cube out of
+    the fingers within a few steps (Newton's own ``use_mujoco_cpu=True`` solver does the same), so the scripted
+    expert, tuned on MuJoCo-Warp, stacks nothing. At friction 3 (``scene.friction``, the ``ppo-state`` presets) it
+    stacks on both backends (benchmarks/RESULTS.md).
 
     Args:
         threads: CPU threads stepping the worlds (MuJoCo releases Python's lock while it steps); 0: torch's.
@@ -140,11 +143,11 @@ class MuJoCoCPhysics:
     ) -> None:
         if model.device.is_cuda:
             raise ValueError("the mujoco-c physics backend runs on the CPU; use mujoco-warp on a GPU")
-        if not MuJoCoCPhysics.warned:
+        if not MuJoCoCPhysics.warned and float(model.shape_material_mu.numpy().min()) < GRASP_FRICTION_C:
             MuJoCoCPhysics.warned = True
             warnings.warn(
-                "physics_backend='mujoco-c' is experimental: grasps of this scene are unstable under MuJoCo C "
-                "(see MuJoCoCPhysics)", stacklevel=3,
+                f"physics_backend='mujoco-c' holds grasps of this scene only at friction >= {GRASP_FRICTION_C} "
+                "(--env scene.friction=3; see MuJoCoCPhysics)", stacklevel=3,
             )  # fmt: skip
         self.model = model
         self.substeps = substeps

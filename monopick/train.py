@@ -25,7 +25,7 @@ from typing import Any
 import warp as wp
 
 from .cli_args import in_flag_words, non_negative_float, non_negative_int, positive_int
-from .config import EnvConfig, parse_env_setting
+from .config import EnvConfig, merge_env_settings, parse_env_setting
 from .rl.config import ConfigError, TrainConfig, add_config_arguments, config_from_args
 from .training.checkpoints import load_checkpoint
 from .training.loop import RunSpec, checkpoint_path, train_run
@@ -132,7 +132,7 @@ def _configs(args: argparse.Namespace) -> tuple[EnvConfig, TrainConfig, int]:
     for name in ENV_FLAGS:
         if getattr(args, name) is not None:
             env_settings[name] = getattr(args, name)
-    env_settings.update(parse_env_setting(text) for text in args.env)
+    env_settings = merge_env_settings(env_settings, map(parse_env_setting, args.env))
     env_cfg = EnvConfig(**env_settings)
     env_cfg.validate()
     learner_cfg = config_from_args(args, prefix="ppo-")

@@ -88,3 +88,26 @@ def test_the_backend_is_refused_off_the_cpu_and_unknown_backends_are_named():
         EnvConfig(physics_backend="bullet").validate()
     with pytest.raises(ValueError, match="physics_threads"):
         EnvConfig(physics_backend="mujoco-c", physics_threads=-1).validate()
+
+
+@pytest.mark.parametrize("friction, least, most", [(3.0, 6, 8), (1.0, 0, 2)])
+def test_the_expert_stacks_on_mujoco_c_at_the_presets_friction_and_slips_at_the_default(friction, least, most):
+    """The ppo-state task's friction is what makes grasps hold under MuJoCo C (physics.GRASP_FRICTION_C)."""
+    from monopick.expert import ScriptedExpert
+    from monopick.training.presets import PRESETS
+
+    # 8 s: the expert's phases at the preset's 0.5 m/s take longer than its 4 s episodes
+    settings = {
+        **PRESETS["ppo-state-cpu"]["env"],
+        "num_envs": 8,
+        "grasped_starts": 0.0,
+        "seed": 5,
+        "episode_seconds": 8.0,
+    }
+    env = PickPlaceEnv(EnvConfig(**{**settings, "scene": {"friction": friction}}))
+    obs, expert = env.reset(), ScriptedExpert(env)
+    stacked = torch.zeros(8, dtype=torch.bool)
+    for _ in range(env.cfg.episode_length):
+        obs, _, terminated, truncated, info = env.step(expert(obs))
+        stacked |= info["stacked"] & (terminated | truncated)
+    assert least <= int(stacked.sum()) <= most

@@ -126,6 +126,7 @@ def test_the_policy_rate_derives_steps_substeps_length_and_action_scale_and_60_h
         EnvConfig(policy_rate=50.0)
     assert parse_env_setting("policy_rate=30") == ("policy_rate", 30.0)
     assert parse_env_setting("reward=staged") == ("reward", "staged")
+    assert parse_env_setting("scene.friction=3") == ("scene", {"friction": 3.0})
     with pytest.raises(ValueError, match="reward must be one of"):
         EnvConfig(reward="sparse").validate()
     with pytest.raises(ValueError, match="grasped_starts"):

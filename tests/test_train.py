@@ -5,6 +5,9 @@ import csv
 import pytest
 import torch
 
+from monopick import EnvConfig
+from monopick.policy import trained_env_settings
+from monopick.scene import SceneSpec
 from monopick.train import _configs, main, parse_args, train
 from monopick.training.checkpoints import load_checkpoint
 from monopick.training.presets import PRESETS
@@ -205,16 +208,21 @@ def test_resuming_a_run_logged_with_older_columns_rewrites_its_header(tmp_path):
 
 def test_env_settings_are_set_by_name_checked_and_kept_across_a_resume(tmp_path, capsys):
     settings = ["--env", "success_bonus=true", "--env", "action_scale=0.03,0.03,0.03,0.2,0.2,0.2",
-                "--env", "episode_length=40"]  # fmt: skip
+                "--env", "episode_length=40", "--env", "scene.friction=2.5",
+                "--env", "scene.finger_damping=30"]  # fmt: skip
     run = train([*SMOKE, "--iterations", "1", *settings, "--out", str(tmp_path / "run")])
     saved = load_checkpoint(run / "checkpoint.pt")["env_config"]
     assert saved["success_bonus"] is True and saved["episode_length"] == 40
     assert saved["action_scale"] == (0.03, 0.03, 0.03, 0.2, 0.2, 0.2)
+    assert saved["scene"] == {"friction": 2.5, "finger_damping": 30.0}  # both scene settings, merged
+    task = trained_env_settings(str(run / "policy.pt"))  # what eval builds its env from
+    assert EnvConfig(**task).scene == SceneSpec(friction=2.5, finger_damping=30.0)
     resume = [*SMOKE, "--iterations", "2", "--out", str(run), "--resume"]
     assert main([*resume, "--env", "episode_length=50"]) == 2
     assert "--env episode_length=50 (the run: 40)" in capsys.readouterr().err
     assert main([*resume, "--env", "episode_length=40"]) == 0
     for bad, message in (("nope=1", "FIELD one of"), ("episode_length=long", "not a int"), ("depth", "FIELD=VALUE"),
-                         ("success_bonus=maybe", "not a bool")):  # fmt: skip
+                         ("success_bonus=maybe", "not a bool"), ("scene.grip=1", "scene.FIELD=VALUE"),
+                         ("scene.friction=high", "not a float")):  # fmt: skip
         assert main([*SMOKE, "--env", bad, "--out", str(tmp_path / "bad")]) == 2
         assert message in capsys.readouterr().err, bad

@@ -35,7 +35,7 @@ from rl_games.common import env_configurations, vecenv
 from rl_games.common.algo_observer import AlgoObserver
 from rl_games.common.ivecenv import IVecEnv
 
-from ..config import EnvConfig, parse_env_setting
+from ..config import EnvConfig, merge_env_settings, parse_env_setting
 from ..env import ACTION_DIM, PickPlaceEnv
 from ..kernels.observe import STATE_DIM
 from ..training.runlog import CSV_COLUMNS
@@ -199,7 +199,7 @@ def train(args: argparse.Namespace) -> Path:
 
     register()
     out = Path(args.out)
-    env_config = dict(map(parse_env_setting, args.env))
+    env_config = merge_env_settings({}, map(parse_env_setting, args.env))
     params = paper_params(args.num_envs, args.device, out, args.seed, args.max_frames, args.max_epochs, env_config)
     runner = Runner(algo_observer=MonopickObserver(out))
     runner.load({"params": params})

@@ -23,7 +23,7 @@ from typing import Any
 
 import torch
 
-from ..config import EnvConfig
+from ..config import EnvConfig, scene_overrides
 from ..rl.config import TrainConfig
 from ..rl.learner import Learner
 
@@ -39,8 +39,9 @@ def atomic_save(obj: dict[str, Any], path: Path) -> None:
 
 
 def env_config_dict(cfg: EnvConfig) -> dict[str, Any]:
-    """The plain fields of an env config (the scene spec is the default one in every run)."""
-    return {name: value for name, value in vars(cfg).items() if name != "scene"}
+    """The fields of an env config as plain values: the scene as its fields that differ from the default scene."""
+    plain = {name: value for name, value in vars(cfg).items() if name != "scene"}
+    return {**plain, "scene": scene_overrides(cfg.scene)}
 
 
 def load_checkpoint(path: str | Path, kind: str = CHECKPOINT_FORMAT) -> dict[str, Any]:

@@ -43,8 +43,8 @@ PRESETS: dict[str, dict[str, Any]] = {
         "doc": "PPO from scratch on the privileged state, the task made learnable (issue #29): no camera, 20 Hz policy "
         "(physics at 120 Hz, 5 solver / 4 line-search iterations), 4 s episodes, moves of up to 0.5 m/s (faster "
         "random moves shake a held cube loose) and turns about the vertical alone, the staged reward with a settled "
-        "stack, 30 % of episodes begin with the cube in the gripper, gamma 0.97; 4096 GPU envs (on 2 CPU cores: "
-        "--device cpu --num-envs 128 --gpus 2)",
+        "stack, 30 % of episodes begin with the cube in the gripper, friction 3 (grasps hold on both physics "
+        "backends), gamma 0.97; 4096 GPU envs (on 2 CPU cores: ppo-state-cpu)",
         "env": {
             "num_envs": 4096,
             "renderer": "none",
@@ -57,6 +57,7 @@ PRESETS: dict[str, dict[str, Any]] = {
             "reward": "staged",
             "success_settle_steps": 3,
             "grasped_starts": 0.3,
+            "scene": {"friction": 3.0},
         },
         "ppo": {"obs_mode": "state", "init_log_std": -1.0, "lr_schedule": "fixed", "lr": 3e-4, "gamma": 0.97},
         "iterations": 3000,
@@ -139,4 +140,11 @@ PRESETS: dict[str, dict[str, Any]] = {
         },
         "iterations": 2000,
     },
+}
+PRESETS["ppo-state-cpu"] = {
+    "doc": "ppo-state on the CPU: 512 envs per process on MuJoCo's C library (physics_backend='mujoco-c', about 8x "
+    "MuJoCo-Warp's CPU step); with --gpus 2, one process per core",
+    "env": {**PRESETS["ppo-state"]["env"], "num_envs": 512, "device": "cpu", "physics_backend": "mujoco-c"},
+    "ppo": dict(PRESETS["ppo-state"]["ppo"]),
+    "iterations": 3000,
 }
