@@ -13,7 +13,8 @@ Phase flags (sticky within an episode; ``S_a``/``S_b`` cube sides, ``z_t`` table
   (a settled stack, not a cube tossed through the band). The episode terminates on that step.
 
 A world is unhealthy when any of its body poses is not finite or a body moves faster than ``max_body_speed``;
-it is truncated and counted in ``physics_resets``.
+it is truncated, counted in ``physics_resets``, and its step pays the least a step can (0 under the paper's reward,
+-1 under the staged one), whatever the reward kernel made of its poses.
 
 Success bonus (``EnvConfig.success_bonus``): a stack ends the episode, so under the paper's reward a policy that
 hovers aligned over the purple cube until the time limit collects more than one that stacks. With the bonus the
@@ -25,7 +26,7 @@ import warp as wp
 
 from .layout import WorldLayout, body_position
 from .observe import write_state
-from .reward import RewardParams, stack_pose_reached
+from .reward import RewardParams, stack_pose_reached, worst_step_reward
 
 
 @wp.struct
@@ -144,6 +145,11 @@ def update_episodes(
     terminated = success and healthy
     truncated = (not terminated) and (steps >= params.max_steps or not healthy)
     reward = reward_inout[world]
+    if not healthy:
+        # The poses are not finite or not physical, so neither is the reward computed from them: pay the least
+        # a step can pay, so no policy gains by breaking the physics (and no NaN reaches the learner).
+        reward = worst_step_reward(rp)
+        reward_inout[world] = reward
     if terminated:
         reward = reward + params.success_bonus_rate * float(params.max_steps - steps)
         reward_inout[world] = reward

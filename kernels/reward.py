@@ -176,6 +176,14 @@ def staged_reward(
     return (s - 6.0) / 6.0
 
 
+@wp.func
+def worst_step_reward(p: RewardParams) -> float:
+    """The least one step can pay: 0 under Algorithm 3 (every term >= 0), -1 under the staged reward."""
+    if p.kind == 1:
+        return -1.0
+    return 0.0
+
+
 @wp.kernel
 def compute_reward(
     body_q_in: wp.array(dtype=wp.transform),

@@ -190,6 +190,17 @@ def test_blown_up_world_is_reset_alone_and_counted(env):
     assert not truncated.any() and (info["physics_resets"] - before).tolist() == [0, 1]
 
 
+@pytest.mark.parametrize("reward, worst", [("paper", 0.0), ("staged", -1.0)])
+def test_a_world_whose_state_is_not_finite_pays_the_least_a_step_can_and_no_nan(reward, worst):
+    env = make_env("none", reward=reward)
+    env.reset()
+    env.joint_q[1, env.index.white_coord] = float("nan")  # what MuJoCo C's unstable worlds come back as
+    _, rewards, terminated, truncated, info = env.step(torch.zeros(2, 7))
+    assert truncated.tolist() == [False, True] and not terminated.any()
+    assert rewards[1].item() == worst and torch.isfinite(rewards).all()
+    assert torch.isfinite(info["episode_return"]).all()
+
+
 def test_optional_depth_matches_the_table_plane_at_the_image_centre():
     env = make_env(depth=True, image_size=33)
     obs = env.reset()

@@ -143,8 +143,16 @@ PRESETS: dict[str, dict[str, Any]] = {
 }
 PRESETS["ppo-state-cpu"] = {
     "doc": "ppo-state on the CPU: 512 envs per process on MuJoCo's C library (physics_backend='mujoco-c', about 8x "
-    "MuJoCo-Warp's CPU step); with --gpus 2, one process per core",
-    "env": {**PRESETS["ppo-state"]["env"], "num_envs": 512, "device": "cpu", "physics_backend": "mujoco-c"},
+    "MuJoCo-Warp's CPU step) with 20 / 10 solver iterations (at 5 / 4 MuJoCo C blows up 0.2 % of random-action "
+    "steps; it stops early when converged, so they cost 10 %); with --gpus 2, one process per core",
+    "env": {
+        **PRESETS["ppo-state"]["env"],
+        "num_envs": 512,
+        "device": "cpu",
+        "physics_backend": "mujoco-c",
+        "solver_iterations": 20,
+        "solver_ls_iterations": 10,
+    },
     "ppo": dict(PRESETS["ppo-state"]["ppo"]),
     "iterations": 3000,
 }
