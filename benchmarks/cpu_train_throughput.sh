@@ -2,7 +2,8 @@
 # Training throughput of state PPO on this machine's CPU, a base commit against the working tree, one after the
 # other in one run (issue #29's "before and after"): env steps per second of `monopick train` over MINUTES of wall
 # clock, counting from the end of the first iteration (which compiles and loads the kernels).
-# Usage: bash benchmarks/cpu_train_throughput.sh [BASE_COMMIT]   (MINUTES=2.5 by default)
+# Usage: bash benchmarks/cpu_train_throughput.sh [BASE_COMMIT]   (MINUTES=2.5 by default; SKIP_1PROC=1 skips the
+# one-process run)
 set -euo pipefail
 base=${1:-afe1da8}
 minutes=${MINUTES:-2.5}
@@ -32,7 +33,13 @@ run() {  # NAME SOURCE_DIR ARGS...
 }
 echo "$(date -u +%F) $(nproc) cores, base $base against $(git -C "$root" rev-parse --short HEAD) + working tree"
 run before "$work/base" --preset ppo-state --device cpu --num-envs 128
-run after-1proc "$root" --preset ppo-state --device cpu --num-envs 128 --env policy_rate=60 \
+[ -n "${SKIP_1PROC:-}" ] || run after-1proc "$root" --preset ppo-state --device cpu --num-envs 128 --env policy_rate=60 \
   --env action_speed=1.8,1.8,1.8,9,9,9 --env episode_seconds=5
 run after "$root" --preset ppo-state --device cpu --num-envs 128 --gpus 2 --env policy_rate=60 \
+  --env action_speed=1.8,1.8,1.8,9,9,9 --env episode_seconds=5
+# MuJoCo C (physics_backend='mujoco-c'), the same 60 Hz task, both cores: 128 envs per process, then the
+# ppo-state-cpu preset's 512.
+run after-c "$root" --preset ppo-state-cpu --num-envs 128 --gpus 2 --env policy_rate=60 \
+  --env action_speed=1.8,1.8,1.8,9,9,9 --env episode_seconds=5
+run after-c-512 "$root" --preset ppo-state-cpu --gpus 2 --env policy_rate=60 \
   --env action_speed=1.8,1.8,1.8,9,9,9 --env episode_seconds=5

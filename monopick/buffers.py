@@ -49,7 +49,8 @@ iteration limits reached ...), ``grasping`` (this step: the fingers closed on th
 privileged state's entry :data:`~monopick.kernels.observe.STATE_SLICES` ``"grasping"``), ``start_grasped`` (the
 episode began with the cube in the gripper, ``EnvConfig.grasped_starts``) and the privileged state after the step's
 physics (for a world that finished, its last state)."""
-_FLAGS = ("grasped", "lifted_aligned", "stacked")
+PHASE_FLAGS = ("grasped", "lifted_aligned", "stacked")
+"""The episode's phase flags (``info`` entries, bool (N,)), in the order of the paper's Table 1."""
 _TERMS = ("r_dis", "r_lif", "r_ali", "r_sta")
 
 
@@ -79,13 +80,13 @@ class EnvBuffers:
             self.obs["depth"] = zeros(n, s, s)
         self.reward = zeros(n)
         self.terminated, self.truncated, self.done = zeros(n, dtype=flag), zeros(n, dtype=flag), zeros(n, dtype=flag)
-        self.info = {k: zeros(n, dtype=flag) for k in _FLAGS}
+        self.info = {k: zeros(n, dtype=flag) for k in PHASE_FLAGS}
         self.info.update({k: zeros(n) for k in _TERMS})
         self.info.update(episode_steps=zeros(n, dtype=count), episode_return=zeros(n))
         self.info.update(physics_resets=zeros(n, dtype=count), nonfinite_actions=zeros(n, dtype=count))
         self.info.update(grasping=zeros(n, dtype=flag), start_grasped=zeros(n, dtype=flag))
         self.info["final_state"] = zeros(n, STATE_DIM)
-        self.counters = {k: zeros(n, dtype=flag) for k in (*_FLAGS, "start_grasped")}
+        self.counters = {k: zeros(n, dtype=flag) for k in (*PHASE_FLAGS, "start_grasped")}
         self.counters.update(steps=zeros(n, dtype=count), return_sum=zeros(n), episode_count=zeros(n, dtype=count))
         self.counters["settled_steps"] = zeros(n, dtype=count)
         self.jacobian = zeros(n, 6, 6)
@@ -93,7 +94,9 @@ class EnvBuffers:
         self.views = {name: wp.from_torch(tensor) for name, tensor in self.tensors().items()}
         terms = {k: f"info.{k}" for k in (*_TERMS, "grasping")}
         self.reward_terms = self._struct(RewardTerms(), reward="reward", **terms)
-        report = {k: f"info.{k}" for k in ("episode_steps", "episode_return", *_FLAGS, "start_grasped", "final_state")}
+        report = {
+            k: f"info.{k}" for k in ("episode_steps", "episode_return", *PHASE_FLAGS, "start_grasped", "final_state")
+        }
         self.report = self._struct(StepReport(), terminated="terminated", truncated="truncated", done="done", **report)
         counters = {k: f"counters.{k}" for k in self.counters}
         self.episode_counters = self._struct(EpisodeCounters(), physics_resets="info.physics_resets", **counters)

@@ -13,6 +13,7 @@ import warp as wp
 from tqdm import tqdm
 
 from .appearance import PERTURBATIONS
+from .buffers import PHASE_FLAGS
 from .cli_args import in_flag_words, non_negative_int, positive_int
 from .config import EnvConfig
 from .env import PickPlaceEnv
@@ -47,9 +48,7 @@ def run_demo(args: argparse.Namespace) -> dict:
     obs = env.reset()
     n = env.num_envs
     finished = torch.zeros(n, dtype=torch.bool, device=env.device)
-    counts = {
-        key: torch.zeros(n, dtype=torch.bool, device=env.device) for key in ("grasped", "lifted_aligned", "stacked")
-    }
+    counts = {key: torch.zeros(n, dtype=torch.bool, device=env.device) for key in PHASE_FLAGS}
     steps = torch.zeros(n, dtype=torch.int32, device=env.device)
     returns = torch.zeros(n, device=env.device)
     save_png(mosaic(obs["rgb"]), out / "mosaic_start.png", scale=args.png_scale)

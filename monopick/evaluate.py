@@ -29,6 +29,7 @@ import warp as wp
 from PIL import Image
 from tqdm import tqdm
 
+from .buffers import PHASE_FLAGS
 from .camera import make_camera, third_person_pose
 from .env import PickPlaceEnv
 from .kernels.observe import STATE_SLICES
@@ -138,7 +139,7 @@ def run_episodes(
             slots = episode_of_env[counted_now]
             final = info["final_state"]
             cause = classify_failures(final, info["grasped"], info["lifted_aligned"], info["stacked"], env)
-            for name in ("grasped", "lifted_aligned", "stacked"):
+            for name in PHASE_FLAGS:
                 getattr(records, name)[slots] = info[name][counted_now]
             records.steps[slots] = info["episode_steps"][counted_now]
             records.reward[slots] = info["episode_return"][counted_now]

@@ -25,10 +25,18 @@ torch tensors or anything NumPy can read, shape ``(num_envs, 7)`` in [-1, 1].
 
 Autoreset: ``metadata["autoreset_mode"]`` is ``AutoresetMode.SAME_STEP`` (the env resets a finished world inside
 ``step``, and the returned observation is its next episode's first) unless made with ``autoreset=False``
-(``DISABLED``: reset finished worlds with ``reset(options={"reset_mask": mask})``). The finished episode's
-``reward``, flags and ``info`` come in the same step; ``info["final_info"]`` is that ``info`` (the same tensors) with
-the mask ``info["_final_info"]``. Its final observation is not kept, except for its privileged state,
-``info["final_state"]`` (rendering the last image again would cost a second render per step).
+(``DISABLED``: reset finished worlds with ``reset(options={"reset_mask": mask})``). As Gymnasium's vector envs do
+under ``SAME_STEP``, the finished episode's ``reward`` and flags come in the same step, ``info["final_info"]`` is
+its ``info`` with a mask ``"_KEY"`` beside every key, ``info["_final_info"]`` marks the finished worlds, and
+``info["final_obs"]`` / ``info["_final_obs"]`` give their last observation, so truncations can be bootstrapped from
+it: with ``numpy=True`` an object array of per-world observation dicts (``None`` for the others), as Gymnasium's
+``SyncVectorEnv`` gives; with tensors a dict of full-batch tensors whose finished rows hold the final values (no
+host sync). ``final_obs`` is given for the variants without ``rgb`` (its last image is not rendered: that would be
+a second render per step); every variant has the privileged state as ``info["final_state"]``.
+
+``make_vec(..., max_episode_steps=T)`` sets the time limit (``episode_length``, or ``episode_seconds`` with a
+``policy_rate``); ``reset(seed=s)`` seeds the scene draws of world ``i`` by ``(s, i)``, so a list of seeds must be
+``s, s + 1, ...`` (what Gymnasium makes of one seed).
 """
 
 from __future__ import annotations
@@ -44,7 +52,7 @@ from gymnasium.vector.utils import batch_space
 
 from .config import EnvConfig
 from .env import ACTION_DIM, PickPlaceEnv
-from .kernels.observe import STATE_DIM
+from .kernels.observe import STATE_DIM, STATE_SLICES
 
 VARIANTS = {
     "monopick/PickStack-v0": ("rgb", "cpe", "state"),
@@ -64,9 +72,24 @@ def observation_space(keys: tuple[str, ...], image_size: int) -> spaces.Dict:
     return spaces.Dict({k: known[k] for k in keys})
 
 
-def _env_config(keys: tuple[str, ...], num_envs: int, settings: dict[str, Any]) -> EnvConfig:
+def _time_limit(settings: dict[str, Any]) -> dict[str, Any]:
+    """Gymnasium's ``max_episode_steps`` as the EnvConfig field that sets the time limit."""
     settings = dict(settings)
-    settings.pop("max_episode_steps", None)  # Gymnasium's name; the time limit is EnvConfig.episode_length
+    steps = settings.pop("max_episode_steps", None)
+    if steps is None:
+        return settings
+    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
+        raise ValueError(f"max_episode_steps must be a positive integer, got {steps!r}")
+    rate = settings.get("policy_rate")
+    name, value = ("episode_seconds", steps / float(rate)) if rate else ("episode_length", steps)
+    if name in settings and settings[name] != value:
+        raise ValueError(f"max_episode_steps={steps} and {name}={settings[name]} set two time limits: give one")
+    settings[name] = value
+    return settings
+
+
+def _env_config(keys: tuple[str, ...], num_envs: int, settings: dict[str, Any]) -> EnvConfig:
+    settings = _time_limit(settings)
     if "rgb" not in keys:
         settings.setdefault("renderer", "none")  # nobody looks: no camera, no render
     elif settings.get("renderer") == "none":
@@ -112,6 +135,8 @@ class PickStackVectorEnv(VectorEnv):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, Any], dict[str, Any]]:
         """Reset every world (or ``options["reset_mask"]``'s, bool (num_envs,)); ``seed`` restarts the scene draws."""
+        if isinstance(seed, (list, tuple)):
+            seed = self._one_seed(list(seed))
         super().reset(seed=seed)
         mask = (options or {}).get("reset_mask")
         if mask is not None:
@@ -119,13 +144,50 @@ class PickStackVectorEnv(VectorEnv):
         obs = self.env.reset(seed=seed, mask=mask)
         return self._out(self._view(obs)), {}
 
+    def _one_seed(self, seeds: list) -> int | None:
+        """The scene seed of a per-world list (module doc)."""
+        if len(seeds) != self.num_envs:
+            raise ValueError(f"reset(seed=list) needs one seed per world ({self.num_envs}), got {len(seeds)}")
+        if all(s is None for s in seeds):
+            return None
+        first = seeds[0]
+        if not isinstance(first, int) or seeds != [first + i for i in range(self.num_envs)]:
+            raise ValueError(
+                f"reset(seed=list): world i draws its scenes from (seed, i), so the list must be seed, seed + 1, "
+                f"... (got {seeds[:4]}{'...' if len(seeds) > 4 else ''}); pass one int"
+            )
+        return first
+
     def step(self, actions: Any) -> tuple[dict[str, Any], Any, Any, Any, dict[str, Any]]:
         if not isinstance(actions, torch.Tensor):
             actions = torch.as_tensor(np.asarray(actions, dtype=np.float32), device=self.device)
         obs, reward, terminated, truncated, info = self.env.step(actions)
+        done = terminated | truncated
         info = dict(info)
-        info["final_info"], info["_final_info"] = dict(info), terminated | truncated
-        return self._out(self._view(obs)), *self._out((reward, terminated, truncated, info))
+        info["final_info"] = {**info, **{f"_{key}": done for key in info}}
+        info["_final_info"] = done
+        final_obs = self._final_obs(info["final_state"])
+        if final_obs is not None:
+            info["final_obs"], info["_final_obs"] = final_obs, done
+        out = self._out((reward, terminated, truncated, info))
+        if self.numpy and final_obs is not None:
+            out[3]["final_obs"] = self._per_world(out[3]["final_obs"], out[3]["_final_obs"])
+        return self._out(self._view(obs)), *out
+
+    def _final_obs(self, final_state: torch.Tensor) -> dict[str, torch.Tensor] | None:
+        """The finished episodes' last observation in full-batch tensors, for the variants without an image."""
+        if "rgb" in self.keys:
+            return None
+        known = {"state": final_state, "cpe": final_state[:, STATE_SLICES["grip_pos"]]}
+        return {k: known[k] for k in self.keys}
+
+    @staticmethod
+    def _per_world(batch: dict[str, np.ndarray], done: np.ndarray) -> np.ndarray:
+        """Gymnasium's ``final_obs`` layout: an object array of one observation dict per finished world."""
+        per_world = np.full(len(done), None, dtype=object)
+        for i in np.flatnonzero(done):
+            per_world[i] = {k: v[i] for k, v in batch.items()}
+        return per_world
 
     def _view(self, obs: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         return {k: obs[k] for k in self.keys}
@@ -169,7 +231,8 @@ class PickStackEnv(gymnasium.Env):
 
     def step(self, action: Any):
         obs, reward, terminated, truncated, info = self.vector.step(np.asarray(action, dtype=np.float32)[None])
-        scalars = {k: v[0] for k, v in info.items() if isinstance(v, np.ndarray)}
+        autoreset_keys = ("final_obs", "_final_obs", "_final_info")  # a single env is reset by its caller
+        scalars = {k: v[0] for k, v in info.items() if isinstance(v, np.ndarray) and k not in autoreset_keys}
         return {k: v[0] for k, v in obs.items()}, float(reward[0]), bool(terminated[0]), bool(truncated[0]), scalars
 
 

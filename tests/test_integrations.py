@@ -75,6 +75,57 @@ def test_gymnasium_vector_env_shares_the_env_buffers_and_passes_the_single_env_c
     check_env(gym.make("monopick/PickStack-Pixels-v0", image_size=16, device="cpu").unwrapped)
 
 
+def test_gymnasium_same_step_autoreset_gives_what_gymnasiums_own_vector_env_gives():
+    """Against ``SyncVectorEnv`` over the single env under ``SAME_STEP``: the same info layout (``final_obs`` as
+    per-world observations with its mask, ``final_info`` with a mask per key), the final observation being the
+    finished episode's last one (not the next episode's first), and ``max_episode_steps`` as the time limit."""
+    import gymnasium as gym
+    from gymnasium.vector import AutoresetMode, SyncVectorEnv
+
+    import monopick.gym  # noqa: F401
+
+    settings = dict(device="cpu", renderer="none", max_episode_steps=3)
+    ours = gym.make_vec("monopick/PickStack-State-v0", num_envs=2, numpy=True, seed=0, **settings).unwrapped
+    theirs = SyncVectorEnv([lambda: gym.make("monopick/PickStack-State-v0", **settings)] * 2,
+                           autoreset_mode=AutoresetMode.SAME_STEP)  # fmt: skip
+    actions = np.zeros((2, 7), dtype=np.float32)
+    for envs in (ours, theirs):
+        envs.reset(seed=0)
+        for _ in range(3):
+            obs, _, terminated, truncated, info = envs.step(actions)
+        assert (terminated | truncated).all() and truncated.all()  # the time limit is max_episode_steps
+        assert info["_final_obs"].all() and info["_final_info"].all()
+        finals = info["final_obs"]
+        assert finals.dtype == object and set(finals[0]) == {"state"} and finals[0]["state"].shape == (24,)
+        assert not np.allclose(finals[0]["state"], obs["state"][0])  # the last observation, not the reset one
+        final_info = info["final_info"]
+        assert all(final_info[f"_{k}"].all() for k in final_info if not k.startswith("_")), sorted(final_info)
+        if envs is ours:
+            np.testing.assert_array_equal(finals[1]["state"], info["final_state"][1])
+            our_final_info = set(final_info)
+        else:
+            assert set(final_info) <= our_final_info  # every key Gymnasium's env gives, with its mask
+    with pytest.raises(ValueError, match="two time limits"):
+        gym.make_vec("monopick/PickStack-State-v0", num_envs=2, device="cpu", max_episode_steps=3, episode_length=9)
+    at20 = gym.make_vec("monopick/PickStack-State-v0", num_envs=2, device="cpu", policy_rate=20.0, max_episode_steps=7)
+    assert at20.unwrapped.env.cfg.episode_length == 7
+
+
+def test_gymnasium_seed_lists_are_one_seed_or_refused():
+    import gymnasium as gym
+
+    import monopick.gym  # noqa: F401
+
+    envs = gym.make_vec("monopick/PickStack-State-v0", num_envs=3, device="cpu").unwrapped
+    one = envs.reset(seed=5)[0]["state"].clone()
+    listed = envs.reset(seed=[5, 6, 7])[0]["state"]
+    torch.testing.assert_close(listed, one)
+    with pytest.raises(ValueError, match="seed, seed \\+ 1"):
+        envs.reset(seed=[5, 9, 2])
+    with pytest.raises(ValueError, match="one seed per world"):
+        envs.reset(seed=[5, 6])
+
+
 def test_gymnasium_refuses_bad_specs_with_clear_errors():
     import gymnasium as gym
 
@@ -166,3 +217,27 @@ def test_skrl_ppo_drives_the_env(tmp_path):
     ).train()
     assert record.replay_matches() == 24
     assert torch.equal(env.state(), env._env.obs["state"])
+
+
+def test_rsl_rl_and_skrl_log_the_share_of_ended_episodes_not_a_per_step_rate():
+    """Episodes end every third step; two of four worlds grasp in the first ones: the logged grasp rate is 1/2
+    (a per-step rate averaged over the steps would give 1/6)."""
+    from monopick.integrations.rsl_rl_vecenv import RslRlVecEnv
+    from monopick.integrations.skrl_wrapper import SkrlWrapper
+
+    cfg = EnvConfig(num_envs=4, device="cpu", renderer="none", episode_length=3, seed=0)
+    rsl = RslRlVecEnv(cfg)
+    skrl = SkrlWrapper(PickPlaceEnv(cfg), log_every=3)
+    skrl.reset()
+    logged, emitted = [], []
+    for step in range(6):
+        for env in (rsl.env, skrl._env):
+            if step == 1:
+                env.buffers.counters["grasped"][:2] = True  # as if worlds 0 and 1 had held the cube
+        _, _, dones, extras = rsl.step(torch.zeros(4, 7))
+        logged.append(extras["log"]["Episode/grasped_rate"])
+        infos = skrl.step(torch.zeros(4, 7))[-1]
+        emitted.append(infos.get("episode", {}).get("grasped_rate"))
+    assert [len(x) for x in logged] == [0, 0, 4, 0, 0, 4]  # one entry per ended episode
+    assert torch.cat(logged[:3]).mean().item() == 0.5  # what rsl_rl's logger computes over an iteration
+    assert emitted[0] is None and emitted[1] is None and emitted[2].item() == 0.5 and emitted[5].item() == 0.0

@@ -35,14 +35,15 @@ from rl_games.common import env_configurations, vecenv
 from rl_games.common.algo_observer import AlgoObserver
 from rl_games.common.ivecenv import IVecEnv
 
-from ..config import EnvConfig, merge_env_settings, parse_env_setting
+from ..buffers import PHASE_FLAGS
+from ..config import EnvConfig, merge_env_settings, parse_env_setting, resolve_device
 from ..env import ACTION_DIM, PickPlaceEnv
 from ..kernels.observe import STATE_DIM
 from ..training.runlog import CSV_COLUMNS
 
 VECENV = "MONOPICK"
 ENV_NAME = "monopick"
-FLAGS = ("grasped", "lifted_aligned", "stacked")
+FLAGS = PHASE_FLAGS
 TERMS = ("r_dis", "r_lif", "r_ali", "r_sta")
 
 
@@ -210,7 +211,9 @@ def train(args: argparse.Namespace) -> Path:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--num-envs", type=int, default=64)
-    parser.add_argument("--device", default="cuda:0" if torch.cuda.is_available() else "cpu")
+    parser.add_argument(
+        "--device", type=resolve_device, default=resolve_device(None), help="default: the first GPU, else the CPU"
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--max-frames", type=int, default=1_000_000, help="env steps to train for (all envs)")
     parser.add_argument("--max-epochs", type=int, default=-1, help="or PPO iterations (-1: no limit)")

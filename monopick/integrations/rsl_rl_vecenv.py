@@ -11,7 +11,8 @@ One copy per step: rsl_rl keeps the returned TensorDict until the next step's tr
 rewrites its buffers in place, so :meth:`RslRlVecEnv.step` copies the observation groups into a TensorDict of its
 own (the image's copy is also its conversion to float, which rsl_rl's CNN needs). Rewards, dones and the extras are
 the env's tensors. Done = terminated | truncated; ``extras["time_outs"]`` = truncated & ~terminated feeds rsl_rl's
-time-out bootstrap; ``extras["log"]`` carries the rates of the episodes that ended in the step.
+time-out bootstrap; ``extras["log"]`` carries the outcome (0 or 1) of each episode that ended in the step, so
+rsl_rl's mean over an iteration is the share of its episodes that grasped, lifted and aligned, and stacked.
 
 PPO settings follow the paper's rl_games ones where rsl_rl has them: horizon 32, 5 epochs in 4 minibatches, clip
 0.2, gamma 0.99, lambda 0.95, lr 5e-4 with the KL-adaptive schedule (0.008), entropy 0, value loss coefficient 2
@@ -30,7 +31,8 @@ import warp as wp
 from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
-from ..config import EnvConfig
+from ..buffers import PHASE_FLAGS
+from ..config import EnvConfig, resolve_device
 from ..env import ACTION_DIM, PickPlaceEnv
 
 GROUPS = {
@@ -71,8 +73,10 @@ class RslRlVecEnv(VecEnv):
         obs, reward, terminated, truncated, info = self.env.step(actions.contiguous())
         self._obs = self._groups(obs)
         ended = terminated | truncated
-        count = ended.sum().clamp_min(1)
-        log = {f"Episode/{k}_rate": (info[k] & ended).sum() / count for k in ("grasped", "lifted_aligned", "stacked")}
+        # One entry per episode that ended in this step (none in most steps): rsl_rl concatenates each key's
+        # tensors over the iteration and takes their mean, which is then the share of ended episodes. (A per-step
+        # rate would count the steps in which no episode ends as 0.) Selecting the rows syncs with the host.
+        log = {f"Episode/{k}_rate": info[k][ended].float() for k in PHASE_FLAGS}
         extras = {"time_outs": truncated & ~terminated, "log": log, "info": info}
         return self._obs, reward, ended, extras
 
@@ -132,7 +136,9 @@ def main(argv: list[str] | None = None) -> int:
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--num-envs", type=int, default=64)
-    parser.add_argument("--device", default="cuda:0" if torch.cuda.is_available() else "cpu")
+    parser.add_argument(
+        "--device", type=resolve_device, default=resolve_device(None), help="default: the first GPU, else the CPU"
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--obs", choices=tuple(GROUPS), default="state")
     parser.add_argument("--image-size", type=int, default=64, help="with --obs pixels")

@@ -6,8 +6,18 @@
 ``state()``; rewards and flags as (N, 1). One copy per step: skrl records ``observations`` and
 ``next_observations`` of a step together, and the env rewrites its buffers in place, so the wrapper hands out a
 copy of the state (rewards and flags are views of the env's tensors). Actions come as float32 tensors on the env's
-device (skrl's unclipped Gaussian samples: the env clips them). Finished worlds reset inside the step, so with
-``time_limit_bootstrap`` skrl bootstraps a time-out from the next episode's first observation (as for Isaac Lab).
+device (skrl's unclipped Gaussian samples: the env clips them).
+
+Time-outs: skrl 2.x's PPO with ``time_limit_bootstrap`` adds ``gamma * V(next_observations)`` to a truncated step's
+reward. Finished worlds reset inside the step, and skrl reads the next step's observation from the same tensors, so
+``next_observations`` of a timed-out world is its *next* episode's first observation, not its last: the bootstrap
+uses the value of a start pose. :func:`paper_agent` keeps it on (Isaac Lab's skrl configurations do the same); the
+project's own PPO bootstraps with the value of the step's own observation instead (rl_games' way).
+
+Episode rates: skrl averages the scalars of ``infos["episode"]`` over the steps that carry them, so the wrapper
+counts the outcomes of ended episodes on the device and hands out, every ``log_every`` steps in which episodes
+ended, the share of those episodes that grasped, lifted and aligned, and stacked (a per-step rate would count the
+many steps in which no episode ends as 0).
 
 :func:`paper_agent` builds skrl's PPO with the paper's settings where skrl has them: MLP 256-128-64 ELU for policy
 and value, state-independent log-std initialised at 0, horizon 32, 5 epochs in 4 minibatches, gamma 0.99, lambda
@@ -28,7 +38,8 @@ from skrl.envs.wrappers.torch import Wrapper
 from skrl.models.torch import DeterministicMixin, GaussianMixin, Model
 from torch import nn
 
-from ..config import EnvConfig
+from ..buffers import PHASE_FLAGS
+from ..config import EnvConfig, resolve_device
 from ..env import ACTION_DIM, PickPlaceEnv
 from ..kernels.observe import STATE_DIM
 
@@ -36,8 +47,11 @@ from ..kernels.observe import STATE_DIM
 class SkrlWrapper(Wrapper):
     """skrl's torch ``Wrapper`` over a :class:`PickPlaceEnv` (module doc)."""
 
-    def __init__(self, env: PickPlaceEnv) -> None:
+    def __init__(self, env: PickPlaceEnv, log_every: int = 32) -> None:
         super().__init__(env)
+        self.log_every = log_every
+        self._steps = 0
+        self._outcomes = torch.zeros(len(PHASE_FLAGS) + 1, device=env.device)  # ended episodes, then each flag
         self._observation_space = gymnasium.spaces.Box(-np.inf, np.inf, (STATE_DIM,), np.float32)
         self._action_space = gymnasium.spaces.Box(-1.0, 1.0, (ACTION_DIM,), np.float32)
         self._state: torch.Tensor | None = None
@@ -62,9 +76,13 @@ class SkrlWrapper(Wrapper):
         obs, reward, terminated, truncated, info = self._env.step(actions.contiguous())
         self._state = obs["state"].clone()
         ended = terminated | truncated
-        count = ended.sum().clamp_min(1)
-        rates = {f"{k}_rate": (info[k] & ended).sum() / count for k in ("grasped", "lifted_aligned", "stacked")}
-        infos = dict(info, episode=rates)
+        self._outcomes += torch.stack([ended.sum(), *((info[k] & ended).sum() for k in PHASE_FLAGS)])
+        self._steps += 1
+        infos = dict(info)
+        if self._steps % self.log_every == 0 and self._outcomes[0] > 0:  # one host sync per log_every steps
+            count = self._outcomes[0]
+            infos["episode"] = {f"{k}_rate": self._outcomes[1 + i] / count for i, k in enumerate(PHASE_FLAGS)}
+            self._outcomes.zero_()
         return self._state, reward.view(-1, 1), terminated.view(-1, 1), truncated.view(-1, 1), infos
 
     def state(self) -> torch.Tensor | None:
@@ -147,7 +165,9 @@ def main(argv: list[str] | None = None) -> int:
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--num-envs", type=int, default=64)
-    parser.add_argument("--device", default="cuda:0" if torch.cuda.is_available() else "cpu")
+    parser.add_argument(
+        "--device", type=resolve_device, default=resolve_device(None), help="default: the first GPU, else the CPU"
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--timesteps", type=int, default=3200, help="env steps per env")
     parser.add_argument("--out", default="runs/skrl", help="log folder (TensorBoard)")

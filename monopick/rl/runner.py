@@ -24,6 +24,7 @@ from typing import Any
 
 import torch
 
+from ..buffers import PHASE_FLAGS
 from .config import ConfigError
 from .learner import Learner
 from .ppo import PPO
@@ -51,7 +52,7 @@ class EpisodeStats:
         # episodes that began grasped (EnvConfig.grasped_starts): how many ended, and their flags
         self._grasped_starts = torch.zeros(1 + len(self.FLAGS), dtype=torch.float64, device=self.device)
 
-    FLAGS = ("grasped", "lifted_aligned", "stacked")
+    FLAGS = PHASE_FLAGS
     """Per-episode phase flags of ``info`` averaged over finished episodes (``*_rate``)."""
     TERMS = ("r_dis", "r_lif", "r_ali", "r_sta")
     """Per-step reward terms of ``info`` averaged over steps."""
