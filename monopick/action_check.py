@@ -74,6 +74,13 @@ class ActionCheck:
                 self._landed.record()
             self._in_flight = True
 
+    def restart_from_counts(self) -> None:
+        """Take the current counts as already reported (after the env's state was loaded: the counts are counted
+        over each world's life, so a resumed run would otherwise report its predecessor's faults again)."""
+        if self._deferred:
+            self._reported.copy_(self.counts.cpu())
+            self._in_flight = False
+
     def _check_landed_counts(self) -> None:
         if not (self._in_flight and (self._landed is None or self._landed.query())):
             return

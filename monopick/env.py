@@ -332,5 +332,6 @@ class PickPlaceEnv:
                     " was it saved with another num_envs or image_size?"
                 )
             target.copy_(torch.as_tensor(state[name]))
+        self.check_actions.restart_from_counts()
         self._needs_reset = False
         return self.obs

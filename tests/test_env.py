@@ -151,6 +151,17 @@ def test_deferred_check_raises_a_few_steps_later_naming_the_worlds():
         env.step(torch.zeros(3, 7))
     env.step(torch.zeros(3, 7))  # reported once; good actions pass again
     assert env.info["nonfinite_actions"].tolist() == [0, 0, 1]
+    saved = env.state_dict()
+    resumed = make_env(num_envs=3)  # a resumed run: its worlds' life-long counts come back with the state
+    resumed.check_actions = ActionCheck(3, 7, resumed.device, True, resumed.info["nonfinite_actions"], deferred=True)
+    resumed.load_state_dict(saved)
+    for _ in range(3):  # the predecessor's fault is not reported again
+        resumed.step(torch.zeros(3, 7))
+    actions[:] = 0.0
+    actions[0, 3] = float("inf")
+    resumed.step(actions)
+    with pytest.raises(ValueError, match=r"recent step.*envs \[0\]"):  # a new one is, naming its world alone
+        resumed.step(torch.zeros(3, 7))
 
 
 @pytest.mark.parametrize(

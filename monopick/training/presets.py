@@ -21,21 +21,21 @@ PRESETS: dict[str, dict[str, Any]] = {
     },
     "gpu": {
         "doc": "the pixel policy (paper's network) on 4096 GPU envs, 64x64",
-        "env": {"num_envs": 4096, "image_size": 64, "validate_actions": False},
+        "env": {"num_envs": 4096, "image_size": 64},
         "ppo": {"obs_mode": "pixels", "network": "paper"},
         "iterations": 2000,
     },
     "gpu-fast": {
         "doc": "the pixel policy on 4096 GPU envs, 64x64, made cheap to update: fast network (strided convs, shared "
         "encoder), 2 mini-epochs (about 7x the training throughput of gpu: benchmarks/RESULTS.md)",
-        "env": {"num_envs": 4096, "image_size": 64, "validate_actions": False},
+        "env": {"num_envs": 4096, "image_size": 64},
         "ppo": {"obs_mode": "pixels", "network": "fast", "horizon": 32, "mini_epochs": 2},
         "iterations": 2000,
     },
     "gpu-state": {
         "doc": "PPO on the privileged state (cube centres) on 4096 GPU envs, with the settings that made PPO grasp "
         "on 128 and 512 CPU envs: r_dis gain alpha 2, initial log-std -1, fixed lr 3e-4",
-        "env": {"num_envs": 4096, "renderer": "none", "validate_actions": False, "reward_alpha": 2.0},
+        "env": {"num_envs": 4096, "renderer": "none", "reward_alpha": 2.0},
         "ppo": {"obs_mode": "state", "init_log_std": -1.0, "lr_schedule": "fixed", "lr": 3e-4},
         "iterations": 1000,
     },
@@ -48,7 +48,6 @@ PRESETS: dict[str, dict[str, Any]] = {
         "env": {
             "num_envs": 4096,
             "renderer": "none",
-            "validate_actions": False,
             "policy_rate": 20.0,
             "episode_seconds": 4.0,
             "action_speed": (0.5, 0.5, 0.5, 0.0, 0.0, 3.0),
@@ -68,7 +67,6 @@ PRESETS: dict[str, dict[str, Any]] = {
         "env": {
             "num_envs": 4096,
             "renderer": "none",
-            "validate_actions": False,
             "reward_alpha": 0.5,
             "success_bonus": True,
             "action_scale": (0.03, 0.03, 0.03, 0.15, 0.15, 0.15),
@@ -82,7 +80,6 @@ PRESETS: dict[str, dict[str, Any]] = {
         "env": {
             "num_envs": 2048,
             "image_size": 64,
-            "validate_actions": False,
             "reward_alpha": 0.5,
             "success_bonus": True,
             "action_scale": (0.03, 0.03, 0.03, 0.15, 0.15, 0.15),
@@ -103,7 +100,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "doc": "the paper's eye-in-hand policy (RGB + CPE), distilled from the scripted expert by DAgger on 2048 GPU "
         "envs, 64x64, 2 stacked frames, fast network; a quarter of the envs stays with the expert, an eighth is held "
         "out",
-        "env": {"num_envs": 2048, "image_size": 64, "validate_actions": False},
+        "env": {"num_envs": 2048, "image_size": 64},
         "ppo": {
             "obs_mode": "pixels",
             "network": "fast",
@@ -125,7 +122,7 @@ PRESETS: dict[str, dict[str, Any]] = {
     "paper-state": {
         "doc": "the privileged MLP baseline (cube centres), distilled from the scripted expert by DAgger on 1024 "
         "envs; a quarter of them stays with the expert",
-        "env": {"num_envs": 1024, "renderer": "none", "validate_actions": False},
+        "env": {"num_envs": 1024, "renderer": "none"},
         "ppo": {
             "obs_mode": "state",
             "teacher": "expert",
