@@ -98,12 +98,43 @@ class UpdateConfig:
     """clip the global gradient norm to this value (<= 0 disables)"""
     augment_shift: int = 0
     """pixels mode: in the update, shift each image by up to this many pixels (replicate padding; 0 = off)"""
+    augment_rotate_deg: float = 0.0
+    """pixels mode: ... rotate each image by up to this many degrees about its centre (0 = off)"""
+    augment_zoom: float = 0.0
+    """pixels mode: ... zoom each image by a factor in [1 - this, 1 + this] (0 = off)"""
+    augment_brightness: float = 0.0
+    """pixels mode: ... scale each image's brightness by a factor in [1 - this, 1 + this] (0 = off)"""
+    augment_contrast: float = 0.0
+    """pixels mode: ... scale each image's contrast about its mean by a factor in [1 - this, 1 + this] (0 = off)"""
+    augment_color: float = 0.0
+    """pixels mode: ... scale each colour channel by its own factor in [1 - this, 1 + this] (0 = off)"""
+    augment_noise: float = 0.0
+    """pixels mode: ... add Gaussian noise of this standard deviation, in grey levels of 255 (0 = off)"""
 
     def __post_init__(self) -> None:
         for name in ("horizon", "mini_epochs", "num_minibatches"):
             _require(getattr(self, name) >= 1, f"{name} must be >= 1, got {getattr(self, name)}")
         _require(self.lr > 0, f"lr must be > 0, got {self.lr}")
         _require(self.augment_shift >= 0, f"augment_shift must be >= 0, got {self.augment_shift}")
+        for name in ("augment_rotate_deg", "augment_zoom", "augment_brightness", "augment_contrast", "augment_color",
+                     "augment_noise"):  # fmt: skip
+            _require(getattr(self, name) >= 0, f"{name} must be >= 0, got {getattr(self, name)}")
+        for name in ("augment_zoom", "augment_brightness", "augment_contrast", "augment_color"):
+            _require(
+                getattr(self, name) < 1, f"{name} must be < 1 (a factor in [1 - it, 1 + it]), got {getattr(self, name)}"
+            )
+
+    @property
+    def augmentation(self) -> Any:
+        """The ``augment_*`` strengths as a :class:`monopick.rl.augment.Augmentation` (imported here: this module
+        stays free of torch)."""
+        from .augment import Augmentation
+
+        return Augmentation(
+            shift=self.augment_shift, rotate_deg=self.augment_rotate_deg, zoom=self.augment_zoom,
+            brightness=self.augment_brightness, contrast=self.augment_contrast, color=self.augment_color,
+            noise=self.augment_noise,
+        )  # fmt: skip
 
 
 @dataclass(frozen=True)

@@ -36,7 +36,7 @@ import torch
 from torch import nn
 
 from . import distributed
-from .augment import random_shift
+from .augment import augment_images
 from .config import ConfigError
 from .learner import Learner
 from .runner import EpisodeStats
@@ -143,11 +143,12 @@ class DaggerRunner:
         weights = 1.0 / (self.labels[:filled].var(0) + 1e-4)
         losses = []
         generator = learner.minibatch_generator
+        augmentation = cfg.augmentation
         for _ in range(cfg.mini_epochs * cfg.num_minibatches):
             index = torch.randint(filled, (minibatch,), generator=generator, device=learner.device)
             obs = {k: buf[index] for k, buf in self.buffer.items()}
-            if cfg.augment_shift > 0 and "rgb" in obs:
-                obs["rgb"] = random_shift(obs["rgb"], cfg.augment_shift, generator)
+            if "rgb" in obs:
+                obs["rgb"] = augment_images(obs["rgb"], augmentation, generator)
             error = model.actor_mean(model.normalize_obs(obs)) - self.labels[index]
             loss = (error.square() * weights).mean()
             learner.optimizer.zero_grad(set_to_none=True)

@@ -48,7 +48,7 @@ import torch
 from torch import nn
 
 from . import distributed
-from .augment import random_shift
+from .augment import augment_images
 from .learner import Learner
 from .losses import (
     adaptive_lr,
@@ -103,8 +103,8 @@ class PPO:
         learner, model = self.learner, self.learner.model
         cfg, update = self.cfg.ppo, self.cfg.update
         obs = mb.obs
-        if update.augment_shift > 0 and "rgb" in obs:
-            obs = dict(obs, rgb=random_shift(obs["rgb"], update.augment_shift, learner.minibatch_generator))
+        if "rgb" in obs:
+            obs = dict(obs, rgb=augment_images(obs["rgb"], update.augmentation, learner.minibatch_generator))
         mu, v = model(model.normalize_obs(obs))
         log_std = model.log_std
         ratio = torch.exp(gaussian_log_prob(mb.actions, mu, log_std) - mb.log_probs)
