@@ -61,7 +61,7 @@ def test_push_gradients_match_central_differences(physics, rng):
     push = torch.zeros(T, N, 6)
     push[:, :, :2] = torch.randn(N, 2, generator=g)[None] * 0.1
     directional_check(physics, inputs, loss_of, "velocity0", kick, 1e-2)
-    directional_check(physics, inputs, loss_of, "forces", push, 1e-1)
+    directional_check(physics, inputs, loss_of, "forces", push, 3e-2)
     directional_check(physics, inputs, loss_of, "friction", torch.randn(N, generator=g), 1e-2)
     directional_check(physics, inputs, loss_of, "mass", torch.randn(N, generator=g) * physics.default_mass, 2e-2)
     shift = torch.zeros(N, 7)

@@ -6,6 +6,7 @@ import pytest
 import torch
 
 from monopick import EnvConfig
+from monopick.config import scene_overrides
 from monopick.policy import trained_env_settings
 from monopick.scene import SceneSpec
 from monopick.train import _configs, main, parse_args, train
@@ -80,7 +81,10 @@ def test_every_preset_gives_valid_configs_with_its_settings(name):
     preset = PRESETS[name]
     assert iterations == preset["iterations"]
     assert {k: learner_cfg.to_flat()[k] for k in preset["ppo"]} == preset["ppo"]
-    assert {k: getattr(env_cfg, k) for k in preset["env"]} == preset["env"]
+    assert {k: getattr(env_cfg, k) for k in preset["env"] if k != "scene"} == {
+        k: v for k, v in preset["env"].items() if k != "scene"
+    }
+    assert scene_overrides(env_cfg.scene) == preset["env"].get("scene", {})
 
 
 @pytest.mark.parametrize(
