@@ -137,7 +137,12 @@ STAGED_REACH_GAIN = wp.constant(0.5)
 """Gain of the staged reach term over the paper's distance sum [1/m]: gentle, so the hand still feels the cube from
 its start half a metre away (issue #23 measured 0.5 as the setting that grasped most)."""
 STAGED_CARRY_GAIN = wp.constant(3.0)
-"""Gain of the carry term over the held cube's distance to its stack pose [1/m]."""
+"""Gains of the carry term over the held cube's distance to its stack pose [1/m]: the gentle one guides across the
+table (it still slopes 30 cm away) ..."""
+STAGED_CARRY_FINE_GAIN = wp.constant(10.0)
+"""... and the sharp one into the stack tolerance (1 cm in height): with the gentle gain alone the last 2 cm pay
+0.06 of a stage, less than the noise of the returns, and PPO carried grasped starts over the purple cube in 94 % of
+them without ever lowering them into the place stage."""
 STAGED_REST_GAIN = wp.constant(10.0)
 """Gain of the rest term over the placed cube's speed [s/m]."""
 
@@ -157,8 +162,8 @@ def staged_reward(
 
     - reach (not grasping): ``s = 1 - tanh(0.5 (D_ac + D_ad + 3 D_ae))`` in [0, 1] (``tips`` is
       ``D_ac + D_ad``, the finger tips' distances to the white cube);
-    - carry (grasping): ``s = 2 + 1 - tanh(3 |p_a - g|)`` in [2, 3], ``g`` the white cube's centre when it rests
-      on the purple one (lifting and aligning are one distance);
+    - carry (grasping): ``s = 3 - (tanh(3 |p_a - g|) + tanh(10 |p_a - g|)) / 2`` in [2, 3], ``g`` the white cube's
+      centre when it rests on the purple one (lifting and aligning are one distance);
     - place (the stack pose of Algorithm 3 reached, held or not):
       ``s = 4 + (released + clip(D_ae / release_distance, 0, 1)) / 2 + 1 - tanh(10 v_a)`` in [4, 6]: open the
       fingers (:func:`release_fraction`), back the hand off to where the episode counts the stack (``D_ae``), and
@@ -169,7 +174,8 @@ def staged_reward(
     s = 1.0 - wp.tanh(STAGED_REACH_GAIN * (tips + 3.0 * wp.length(p_a - p_e)))
     if grasping:
         goal = p_b + wp.vec3(0.0, 0.0, 0.5 * (p.white_size + p.purple_size))
-        s = 3.0 - wp.tanh(STAGED_CARRY_GAIN * wp.length(p_a - goal))
+        d = wp.length(p_a - goal)
+        s = 3.0 - 0.5 * (wp.tanh(STAGED_CARRY_GAIN * d) + wp.tanh(STAGED_CARRY_FINE_GAIN * d))
     if stack_pose_reached(p_a, p_b, p):
         backed_off = wp.clamp(wp.length(p_a - p_e) / p.release_distance, 0.0, 1.0)
         s = 5.0 + 0.5 * (released + backed_off) - wp.tanh(STAGED_REST_GAIN * white_speed)

@@ -194,7 +194,12 @@ def _launch_ranks(args: argparse.Namespace, argv: list[str]) -> int:
     command += ["-m", "monopick.train", *rest]
     env = dict(os.environ, NCCL_NVLS_ENABLE="0")
     env.setdefault("OMP_NUM_THREADS", "1")  # CPU ranks (gloo): one core each, as Warp's CPU kernels use
-    return subprocess.run(command, env=env).returncode
+    process = subprocess.Popen(command, env=env)
+    while True:
+        try:
+            return process.wait()
+        except KeyboardInterrupt:  # the ranks got the Ctrl-C too: they finish their iteration and save
+            print("monopick train: waiting for the ranks to save their checkpoints", flush=True)
 
 
 def train(argv: list[str] | None = None) -> Path:

@@ -36,7 +36,7 @@ def staged_reference(p, fingers, speed, cfg):
     placed = (xy < cfg.stack_xy_tol) & (np.abs(a[:, 2] - z_t - s_b - s_a / 2) < cfg.stack_z_tol)
     released = np.clip((gap - s_a) / (2 * cfg.scene.finger_open - s_a), 0, 1)
     s = 1 - np.tanh(0.5 * (dist(a, c) + dist(a, d) + 3 * dist(a, e)))
-    s = np.where(grasping, 3 - np.tanh(3 * dist(a, goal)), s)
+    s = np.where(grasping, 3 - (np.tanh(3 * dist(a, goal)) + np.tanh(10 * dist(a, goal))) / 2, s)
     backed_off = np.clip(dist(a, e) / cfg.release_distance, 0, 1)
     s = np.where(placed, 5 + (released + backed_off) / 2 - np.tanh(10 * speed), s)
     return (s - 6) / 6, grasping, placed

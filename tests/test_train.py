@@ -230,3 +230,20 @@ def test_env_settings_are_set_by_name_checked_and_kept_across_a_resume(tmp_path,
                          ("scene.friction=high", "not a float")):  # fmt: skip
         assert main([*SMOKE, "--env", bad, "--out", str(tmp_path / "bad")]) == 2
         assert message in capsys.readouterr().err, bad
+
+
+def test_sigterm_asks_for_the_save_and_only_a_second_ctrl_c_stops_at_once():
+    """Under --gpus a Ctrl-C reaches every rank, then torchrun sends SIGTERM: neither may stop a rank unsaved."""
+    import os
+    import signal
+
+    from monopick.training.loop import DeferredInterrupt
+
+    with DeferredInterrupt() as stop:
+        os.kill(os.getpid(), signal.SIGINT)
+        os.kill(os.getpid(), signal.SIGTERM)
+        os.kill(os.getpid(), signal.SIGTERM)
+        assert stop.requested
+        with pytest.raises(KeyboardInterrupt):
+            os.kill(os.getpid(), signal.SIGINT)
+    assert signal.getsignal(signal.SIGTERM) != stop._handle  # the handlers are given back

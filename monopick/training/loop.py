@@ -191,23 +191,30 @@ def _log_iteration(log: MetricLog, progress: tqdm, iteration: int, runner: Any, 
 
 class DeferredInterrupt:
     """Inside ``with``: the first Ctrl-C (SIGINT) only sets :attr:`requested`, so the loop finishes the iteration
-    under way and saves a checkpoint of whole iterations; a second one raises ``KeyboardInterrupt`` at once."""
+    under way and saves a checkpoint of whole iterations; a second one raises ``KeyboardInterrupt`` at once.
+    SIGTERM asks the same and never stops at once: under ``--gpus`` the terminal's Ctrl-C reaches every rank and
+    torchrun then terminates them, which must not count as the second Ctrl-C (torchrun kills what is still running
+    30 s later)."""
 
     def __init__(self) -> None:
         self.requested = False
-        self._previous: Any = None
+        self._previous: dict[int, Any] = {}
+        self._interrupts = 0
 
     def _handle(self, signum: int, frame: Any) -> None:
-        if self.requested:
-            raise KeyboardInterrupt
+        if signum == signal.SIGINT:
+            self._interrupts += 1
+            if self._interrupts > 1:
+                raise KeyboardInterrupt
+        if not self.requested:
+            print("\nStopping: finishing this iteration, then saving (Ctrl-C again stops at once, unsaved)", flush=True)
         self.requested = True
-        print("\nCtrl-C: finishing this iteration, then saving (Ctrl-C again stops at once, unsaved)", flush=True)
 
     def __enter__(self) -> DeferredInterrupt:
         if threading.current_thread() is threading.main_thread():
-            self._previous = signal.signal(signal.SIGINT, self._handle)
+            self._previous = {s: signal.signal(s, self._handle) for s in (signal.SIGINT, signal.SIGTERM)}
         return self
 
     def __exit__(self, *exc: Any) -> None:
-        if self._previous is not None:
-            signal.signal(signal.SIGINT, self._previous)
+        for s, previous in self._previous.items():
+            signal.signal(s, previous)
