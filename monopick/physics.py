@@ -143,7 +143,8 @@ class MuJoCoCPhysics:
     ) -> None:
         if model.device.is_cuda:
             raise ValueError("the mujoco-c physics backend runs on the CPU; use mujoco-warp on a GPU")
-        if not MuJoCoCPhysics.warned and float(model.shape_material_mu.numpy().min()) < GRASP_FRICTION_C:
+        # MuJoCo takes the larger friction of two touching geoms: the scene's (fingers, cubes) beside the floor's 1
+        if not MuJoCoCPhysics.warned and float(model.shape_material_mu.numpy().max()) < GRASP_FRICTION_C:
             MuJoCoCPhysics.warned = True
             warnings.warn(
                 f"physics_backend='mujoco-c' holds grasps of this scene only at friction >= {GRASP_FRICTION_C} "
