@@ -18,6 +18,7 @@ from .cli_args import in_flag_words, non_negative_int, positive_int
 from .config import EnvConfig
 from .env import PickPlaceEnv
 from .evaluate import PAPER_ROWS, FailureRecorder, markdown_table, run_episodes
+from .physics import PHYSICS_BACKENDS
 from .policy import BUILT_IN, PRETRAINED_DIR, make_policy, pretrained_paths, trained_env_settings, trained_image_size
 from .video import EpisodeVideo
 from .viz import mosaic, save_png
@@ -37,6 +38,7 @@ def run_demo(args: argparse.Namespace) -> dict:
         seed=args.seed,
         image_size=args.image_size or trained_image_size(args.policy) or DEFAULT_IMAGE_SIZE,
         renderer=args.renderer,
+        physics_backend=args.physics,
     )
     out = Path(args.out)
     start = time.perf_counter()
@@ -110,6 +112,7 @@ def run_eval(args: argparse.Namespace) -> list[dict]:
             seed=args.seed,
             image_size=args.image_size or trained_image_size(name) or DEFAULT_IMAGE_SIZE,
             renderer=args.renderer,
+            physics_backend=args.physics,
             appearance=look,
         )
         env = PickPlaceEnv(cfg)
@@ -158,6 +161,7 @@ def run_export_usd(args: argparse.Namespace) -> None:
         seed=args.seed,
         image_size=args.image_size or trained_image_size(args.policy) or DEFAULT_IMAGE_SIZE,
         renderer=args.renderer,
+        physics_backend=args.physics,
     )
     env = PickPlaceEnv(cfg)
     if args.policy is None:
@@ -185,6 +189,10 @@ def _add_env_arguments(parser: argparse.ArgumentParser, renderers: tuple[str, ..
         help=f"camera image side [px] (default: a checkpoint's own, else {DEFAULT_IMAGE_SIZE})",
     )
     parser.add_argument("--renderer", default="warp", choices=renderers, help="camera back end")
+    parser.add_argument(
+        "--physics", default="mujoco-warp", choices=PHYSICS_BACKENDS,
+        help="physics back end (mujoco-c: MuJoCo's C library, CPU only, experimental; Table 1 is MuJoCo-Warp's)",
+    )  # fmt: skip
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.add_argument("--verbose", action="store_true", help="also print Warp's kernel-module load messages")
 
