@@ -31,6 +31,13 @@ PHYSICS_BACKENDS = ("mujoco-warp", "mujoco-c")
 """``EnvConfig.physics_backend`` values: :class:`Physics` and :class:`MuJoCoCPhysics`."""
 
 
+def newton_arrays(state: newton.State, control: newton.Control) -> dict[str, wp.array]:
+    """Newton's state and drive targets by name, the part of a physics step's inputs both backends share."""
+    arrays = {f"state.{k}": getattr(state, k) for k in ("joint_q", "joint_qd", "body_q", "body_qd")}
+    arrays.update({f"control.{k}": getattr(control, k) for k in ("joint_target_q", "joint_target_qd")})
+    return arrays
+
+
 def make_solver(
     model: newton.Model, use_mujoco_cpu: bool = False, iterations: int = 20, ls_iterations: int = 10,
     integrator: str = "implicitfast", cone: str = "elliptic", separate_worlds: bool | None = None,
@@ -101,8 +108,7 @@ class Physics:
     def arrays(self) -> dict[str, wp.array]:
         """Every device array the next :meth:`step` reads, by name: Newton's state and drive targets and the
         solver's own data (warm starts included); for checkpoints."""
-        arrays = {f"state.{k}": getattr(self.state, k) for k in ("joint_q", "joint_qd", "body_q", "body_qd")}
-        arrays.update({f"control.{k}": getattr(self.control, k) for k in ("joint_target_q", "joint_target_qd")})
+        arrays = newton_arrays(self.state, self.control)
 
         def collect(prefix: str, obj: object, depth: int = 0) -> None:
             for key, value in vars(obj).items():
@@ -250,8 +256,7 @@ class MuJoCoCPhysics:
     def arrays(self) -> dict[str, wp.array]:
         """Every array the next :meth:`step` reads, by name (as :meth:`Physics.arrays`): Newton's state and drive
         targets and each world's warm start."""
-        arrays = {f"state.{k}": getattr(self.state, k) for k in ("joint_q", "joint_qd", "body_q", "body_qd")}
-        arrays.update({f"control.{k}": getattr(self.control, k) for k in ("joint_target_q", "joint_target_qd")})
+        arrays = newton_arrays(self.state, self.control)
         arrays["solver.qacc_warmstart"] = self.warmstart
         return arrays
 
