@@ -278,6 +278,33 @@ def test_update_changes_parameters_and_reports_metrics() -> None:
     assert learner.model.normalizers["cpe"].count.item() == 8 * 4
 
 
+def test_gripper_std_floor_samples_wide_and_stops_the_gradient_below_it(rng) -> None:
+    """The gripper's (last) action samples with at least the floor's std, the log-probs use that std, the other
+    dimensions keep the learned one, and an update leaves a learned gripper log-std below the floor where it is (its
+    gradient is cut) while the others move."""
+    floor, learned = float(rng.uniform(0.4, 1.2)), float(rng.uniform(-3.0, -2.0))
+    cfg = config(obs_mode="state", horizon=8, num_minibatches=2, mini_epochs=2, init_log_std=learned,
+                 gripper_std_floor=floor, seed=int(rng.integers(1000)))  # fmt: skip
+    env = PointReachEnv(4096)
+    learner = Learner.from_env(cfg, env)
+    out = learner.act(env.reset())
+    noise = out.actions - out.mu
+    assert noise[:, -1].std().item() == pytest.approx(floor, rel=0.05)
+    np.testing.assert_allclose(as64(noise[:, :-1].std(0)), np.exp(learned), rtol=0.06)
+    sigma = np.r_[np.full(6, np.exp(learned)), floor]
+    z = (as64(out.actions) - as64(out.mu)) / sigma
+    ref = (-0.5 * z**2 - np.log(sigma) - 0.5 * np.log(2 * np.pi)).sum(-1)
+    np.testing.assert_allclose(as64(out.log_prob), ref, rtol=1e-4, atol=1e-3)
+    small = PointReachEnv(4)
+    learner = Learner.from_env(cfg, small)
+    _update(learner, _fill(learner, small))
+    log_std = learner.model.log_std.detach()
+    assert log_std[-1].item() == float(np.float32(learned))
+    assert torch.all(log_std[:-1] != float(np.float32(learned)))
+    with pytest.raises(ConfigError, match="gripper_std_floor"):
+        config(gripper_std_floor=-0.1)
+
+
 def test_fixed_lr_schedule_keeps_lr() -> None:
     cfg = config(obs_mode="state", horizon=8, num_minibatches=2, mini_epochs=3, lr_schedule="fixed", lr=3e-4)
     env = PointReachEnv(4)

@@ -70,12 +70,17 @@ class ModelConfig:
     """pixels mode: steps between stacked images (the CNN sees steps t, t-s, ..., t-(frame_stack-1)s)"""
     init_log_std: float = 0.0
     """initial value of the learned, state-independent log standard deviation of the Gaussian policy"""
+    gripper_std_floor: float = 0.0
+    """least standard deviation of the gripper action (the Gaussian's last dimension; 0 = none): with one learned
+    std for every state PPO shrinks it while carrying, where an open command drops the cube, and then never tries
+    letting go at the stack (issue #29); the mean still decides per state"""
     normalize_input: bool = True
     """normalise low-dim inputs (cpe, state) with running mean/std; images are only scaled to [0, 1]"""
 
     def __post_init__(self) -> None:
         _require(self.frame_stack >= 1, f"frame_stack must be >= 1, got {self.frame_stack}")
         _require(self.frame_stride >= 1, f"frame_stride must be >= 1, got {self.frame_stride}")
+        _require(self.gripper_std_floor >= 0.0, f"gripper_std_floor must be >= 0, got {self.gripper_std_floor}")
         _require(
             not self.asymmetric_critic or self.obs_mode == "pixels",
             "asymmetric_critic only makes sense with obs_mode='pixels'",

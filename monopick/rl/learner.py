@@ -144,7 +144,7 @@ class Learner:
     def act(self, obs: Mapping[str, torch.Tensor]) -> ActOutput:
         """Sample actions ``N(mu, exp(log_std))`` (unclipped: clamp before ``env.step``) for raw observations."""
         mu, v = self.model(self.model.normalize_obs(obs))
-        log_std = self.model.log_std
+        log_std = self.model.action_log_std()
         sigma = log_std.exp().expand_as(mu)
         noise = torch.randn(mu.shape, generator=self.sample_generator, device=mu.device, dtype=mu.dtype)
         actions = mu + sigma * noise

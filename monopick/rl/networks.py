@@ -181,7 +181,7 @@ class ActorCritic(nn.Module):
         actor_keys / critic_keys / obs_keys: obs entries each part reads.
         normalizers: ``ModuleDict`` of :class:`RunningMeanStd` for the low-dim keys
             (empty when ``normalize_input`` is off).
-        log_std: (A,) learned log standard deviation.
+        log_std: (A,) learned log standard deviation (:meth:`action_log_std` is the one the actor samples with).
     """
 
     def __init__(
@@ -246,6 +246,10 @@ class ActorCritic(nn.Module):
         self.mu = nn.Linear(feat, self.action_dim)
         self.value = nn.Linear(cfeat, 1)
         self.log_std = nn.Parameter(torch.full((self.action_dim,), float(cfg.init_log_std)))
+        floor = torch.full((self.action_dim,), -math.inf)
+        if cfg.gripper_std_floor > 0.0:
+            floor[-1] = math.log(cfg.gripper_std_floor)
+        self.register_buffer("log_std_floor", floor, persistent=False)
 
         lowdim = {"cpe": cpe_dim, "state": state_dim}
         self.normalizers = nn.ModuleDict(
@@ -269,6 +273,11 @@ class ActorCritic(nn.Module):
                     nn.init.orthogonal_(module.weight, gain=gain, generator=gen)
                     if module.bias is not None:
                         module.bias.zero_()
+
+    def action_log_std(self) -> torch.Tensor:
+        """(A,) log standard deviation of the actor's Gaussian: ``log_std``, the gripper's raised to
+        ``ModelConfig.gripper_std_floor`` (no gradient below it)."""
+        return torch.maximum(self.log_std, self.log_std_floor)
 
     # ------------------------------------------------------------ parameters
     def _encoders(self) -> list[nn.Module]:

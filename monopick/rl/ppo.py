@@ -106,7 +106,7 @@ class PPO:
         if "rgb" in obs:
             obs = dict(obs, rgb=augment_images(obs["rgb"], update.augmentation, learner.minibatch_generator))
         mu, v = model(model.normalize_obs(obs))
-        log_std = model.log_std
+        log_std = model.action_log_std()
         ratio = torch.exp(gaussian_log_prob(mb.actions, mu, log_std) - mb.log_probs)
         adv = mb.advantages
         if cfg.normalize_advantage:
@@ -178,7 +178,7 @@ class PPO:
                     explained_variance(storage.values, storage.returns).to(torch.float32),
                     vn.mean.to(torch.float32) if vn is not None else zero,
                     vn.std.to(torch.float32) if vn is not None else zero + 1.0,
-                    model.log_std.detach().mean().to(torch.float32),
+                    model.action_log_std().detach().mean().to(torch.float32),
                 ]
             )
             values = torch.cat([torch.stack(records).mean(0).to(torch.float32), extra])
