@@ -16,10 +16,27 @@ A world is unhealthy when any of its body poses is not finite or a body moves fa
 it is truncated, counted in ``physics_resets``, and its step pays the least a step can (0 under the paper's reward,
 -1 under the staged one), whatever the reward kernel made of its poses.
 
-Success bonus (``EnvConfig.success_bonus``): a stack ends the episode, so under the paper's reward a policy that
-hovers aligned over the purple cube until the time limit collects more than one that stacks. With the bonus the
-successful step also pays ``success_bonus_rate`` (the most a step short of a stack pays, ``w_dis + w_lif + w_ali``)
-for every step left before the limit, so stacking, and stacking sooner, is worth more than any waiting.
+Success bonus (``EnvConfig.success_bonus``, Algorithm 3 only): a stack ends the episode, so under the paper's reward
+alone a policy that hovers at the stack pose until the time limit (hand backed off less than ``release_distance``,
+or the gripper still closed) collects more than one that stacks. With the bonus the stacking step ``t`` (of
+``T = max_steps``, counted from 1) also pays ``success_bonus_rate`` ``b = 2 S`` for each of the ``T - t + 1`` steps
+from it to the limit, itself included. ``S`` bounds every step's reward, which lies in ``[0, S]``
+(:func:`monopick.kernel_params.step_reward_bound`: 29.6 with the authors' weights), and the stacking step's own
+reward ``R_t`` is > 0 (``r_sta = D_ae > release_distance`` there). So, for any discount ``gamma`` in (0, 1] (1: the
+undiscounted return), of two continuations of the same history up to step ``t - 1`` the one that stacks at ``t``
+returns more than
+
+- one that never stacks: that one collects at most ``S`` on each of the steps ``t .. T``, ``S (T - t + 1)``, less
+  than ``R_t + b (T - t + 1)``;
+- one that stacks at a later step ``t + n``: at most ``S`` on each of the ``n`` steps it waits and on its stacking
+  step, plus its bonus ``b (T - t - n + 1)``: ``b (T - t + 1) - S (n - 1)`` at most, again less.
+
+Discounting only shrinks later rewards, all >= 0, and the bonus is paid at once, so neither bound grows
+with ``gamma < 1``. Nothing is promised between continuations that part before either stacks (what each earns before
+stacking counts as well). The bonus needs the settled success test (``settle_steps`` k >= 1, which
+``EnvConfig.validate`` requires with it), so a cube tossed through the stack band collects nothing; k = 1 still
+counts a cube slower than ``settle_speed`` at the top of a throw, while k >= 2 rules out any free flight, whose
+velocity changes by ``g policy_dt`` (0.16 m/s at 60 Hz) > 2 ``settle_speed`` per step.
 """
 
 import warp as wp
@@ -40,7 +57,8 @@ class EpisodeParams:
     max_body_speed: float
     max_steps: int
     success_bonus_rate: float
-    """Paid on a successful step, per step left before the time limit (0: the paper's reward alone)."""
+    """Paid on a successful step per step left before the time limit, that step included (0: the paper's reward
+    alone; ``monopick.kernel_params.success_bonus_rate``)."""
     settle_steps: int
     """Steps in a row a stack must hold (0 or 1: the step that reaches it)."""
     settle_speed: float
@@ -151,7 +169,8 @@ def update_episodes(
         reward = worst_step_reward(rp)
         reward_inout[world] = reward
     if terminated:
-        reward = reward + params.success_bonus_rate * float(params.max_steps - steps)
+        # steps counts this step: a policy that does not stack could still collect max_steps - steps + 1 steps
+        reward = reward + params.success_bonus_rate * float(params.max_steps - steps + 1)
         reward_inout[world] = reward
     ret = c.return_sum[world] + reward
 

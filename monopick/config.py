@@ -111,7 +111,7 @@ class EnvConfig:
     success_settle_steps: int = 0
     """0: success is the one-step test of the paper's task (stack pose, gripper let go, purple cube on the table);
     k >= 1: that must hold with the white cube slower than ``settle_speed`` for k consecutive steps, so tossing
-    the cube through the tolerance band is no stack."""
+    the cube through the tolerance band is no stack (``success_bonus`` needs k >= 1)."""
     settle_speed: float = 0.02
     """Largest white-cube speed of a settled stack [m/s]."""
     reward_alpha: float = 10.0
@@ -123,8 +123,12 @@ class EnvConfig:
     reward_weights: tuple[float, float, float, float] = (0.1, 1.5, 2.0, 26.0)
     """Weights (w_dis, w_lif, w_ali, w_sta) of the reward terms (the authors' constants)."""
     success_bonus: bool = False
-    """Also pay, on the step that stacks, ``w_dis + w_lif + w_ali`` per step left before the time limit: what aligned
-    hovering could still have earned (:mod:`monopick.kernels.episode`). False: the paper's reward alone."""
+    """Also pay, on the step that stacks, twice the most any step can pay (2 x 29.6 with the authors' weights,
+    ``monopick.kernel_params.success_bonus_rate``) per step left before the time limit, that step included. Then,
+    for any discount in (0, 1], stacking now returns more than any way of going on without stacking and than
+    stacking later (proof in :mod:`monopick.kernels.episode`). Needs the paper's reward with weights >= 0 and a
+    settled stack (``success_settle_steps`` >= 1; the presets use 3), so a toss through the stack band earns no
+    bonus. False: the paper's reward alone."""
     stack_xy_tol: float = 0.02
     """Stack pose: largest xy error between the cube centres."""
     stack_z_tol: float = 0.01
@@ -204,6 +208,16 @@ class EnvConfig:
             raise ValueError(f"EnvConfig.grasped_starts must be in [0, 1), got {self.grasped_starts}")
         if self.success_settle_steps < 0:
             raise ValueError(f"EnvConfig.success_settle_steps must be >= 0, got {self.success_settle_steps}")
+        if self.success_bonus and self.success_settle_steps < 1:
+            raise ValueError(
+                "EnvConfig.success_bonus needs a settled stack, success_settle_steps >= 1 (the presets use 3), got "
+                f"{self.success_settle_steps}: with the one-step test a cube tossed through the stack band earns it"
+            )
+        if self.success_bonus and (self.reward != "paper" or min(self.reward_weights) < 0.0):
+            raise ValueError(
+                f"EnvConfig.success_bonus bounds Algorithm 3 with reward_weights >= 0: got reward={self.reward!r}, "
+                f"reward_weights={self.reward_weights} (the staged reward needs no bonus)"
+            )
         if self.physics_backend not in PHYSICS_BACKENDS:
             raise ValueError(
                 f"EnvConfig.physics_backend must be one of {PHYSICS_BACKENDS}, got {self.physics_backend!r}"

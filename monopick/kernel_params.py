@@ -37,10 +37,31 @@ def episode_params(cfg: EnvConfig) -> EpisodeParams:
     p = EpisodeParams()
     p.hold_distance, p.lift_min, p.align_z_band = cfg.hold_distance, cfg.lift_min, cfg.align_z_band
     p.release_distance, p.max_body_speed, p.max_steps = cfg.release_distance, cfg.max_body_speed, cfg.episode_length
-    w_dis, w_lif, w_ali, _ = cfg.reward_weights
-    p.success_bonus_rate = (w_dis + w_lif + w_ali) if cfg.success_bonus else 0.0
+    p.success_bonus_rate = success_bonus_rate(cfg)
     p.settle_steps, p.settle_speed = cfg.success_settle_steps, cfg.settle_speed
     return p
+
+
+def step_reward_bound(cfg: EnvConfig) -> float:
+    """The supremum of one step's Algorithm 3 reward: ``w_dis + w_lif * lift_clip + w_ali + w_sta`` (29.6 with the
+    authors' weights), each weight taken as 0 where it is negative.
+
+    Every term is at most its clip (``r_dis``, ``r_ali``, ``r_sta`` 1, ``r_lif`` ``lift_clip``), and at the stack
+    pose they approach their clips together: ``r_sta = clip(D_ae, 0, 1)`` is paid there whether or not the episode
+    counts the stack (the hand short of ``release_distance``, the cube still settling, the purple cube knocked
+    over), so it reaches 1 with the hand a metre off; ``r_dis = max(r_dis, r_ali, r_sta)`` is then 1 too; ``r_ali``
+    tends to 1 at the exact pose (float32 rounds it to 1 within nanometres); the lift there is about 1, i.e.
+    ``lift_clip`` for ``lift_clip <= 1 + stack_z_tol / S_b`` (the paper's 1, the authors' 0.7). For a larger clip
+    the sum is still an upper bound, no longer reached."""
+    w_dis, w_lif, w_ali, w_sta = (max(w, 0.0) for w in cfg.reward_weights)
+    return w_dis + w_lif * cfg.lift_clip + w_ali + w_sta
+
+
+def success_bonus_rate(cfg: EnvConfig) -> float:
+    """What the stacking step pays per step left (itself counted) with ``cfg.success_bonus``: twice
+    :func:`step_reward_bound`, one bound for each step a policy could still wait and one for the own reward of a
+    stacking step later; 0 without the bonus. Why twice is enough, for any discount: :mod:`monopick.kernels.episode`."""
+    return 2.0 * step_reward_bound(cfg) if cfg.success_bonus else 0.0
 
 
 def reset_params(cfg: EnvConfig) -> ResetParams:

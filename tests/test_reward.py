@@ -1,10 +1,11 @@
-"""The reward kernel equals a float64 numpy transcription of the paper's Algorithm 3."""
+"""The reward kernel equals a float64 numpy transcription of the paper's Algorithm 3; with the success bonus, stacking
+sooner returns more than stacking later or never."""
 
 import numpy as np
 import warp as wp
 
 from monopick import EnvConfig
-from monopick.kernel_params import reward_params
+from monopick.kernel_params import reward_params, step_reward_bound
 from monopick.kernels.layout import WorldLayout
 from monopick.kernels.reward import RewardTerms, compute_reward
 
@@ -80,30 +81,127 @@ def test_reward_kernel_matches_float64_reference(rng):
     assert (reference[2] > 0).sum() > 10 and (reference[3] > 0).sum() > 10 and (reference[1] > 0).sum() > 100
 
 
-def test_the_success_bonus_pays_what_hovering_could_still_earn_on_the_stacking_step_alone():
-    """Same scenes and actions with and without the bonus: the rewards differ only on the step that stacks, by
-    (w_dis + w_lif + w_ali) per step left before the time limit."""
+def test_no_step_pays_more_than_the_bound_of_the_success_bonus_and_the_stack_pose_pays_it(rng):
+    """``step_reward_bound`` against the float64 Algorithm 3: above every random world's reward, and reached at the
+    exact stack pose with the hand a metre off (r_sta is paid there whether or not the episode counts a stack)."""
+    cfg = EnvConfig(lift_clip=0.7 + 0.3 * rng.random(), reward_alpha=0.5 + 10 * rng.random())
+    bound = step_reward_bound(cfg)
+    assert algorithm3(random_points(rng, 4096, cfg), cfg)[4].max() < bound
+    s_a, s_b, z_t = cfg.scene.white_size, cfg.scene.purple_size, cfg.scene.table_center[2]
+    p = rng.uniform(-0.3, 0.3, size=(1, BODIES, 3))
+    p[0, B, 2] = z_t + s_b / 2
+    p[0, A] = p[0, B] + (0.0, 0.0, (s_a + s_b) / 2)
+    p[0, E] = p[0, A] + (0.0, 0.0, 1.0)
+    np.testing.assert_allclose(algorithm3(p, cfg)[4], bound, rtol=1e-12)
+
+
+FAMILY = ("expert", "hover closed", "hover backed off", "release after 5", "release after 20", "drop from above")
+"""The scripted policies of the success-bonus test: the expert, two that never stack (at the stack pose they keep
+the gripper closed on the cube, or back the hand off only 80 % of ``release_distance``), two that wait there with
+the gripper closed for d steps before the expert lets go, and one that lets go of the cube 2 cm above where
+``release_distance`` is, so it falls through the stack band."""
+
+
+def family_actions(obs, experts, since_placed, dropped, env):
+    """Actions (N, 7) of :data:`FAMILY`, world ``i`` acting as ``FAMILY[i // (N / len(FAMILY))]``;
+    ``since_placed`` (N,) counts the steps since the white cube was first put on the purple one (-1 before) and
+    ``dropped`` (N,) marks the drop policy's worlds that have let go; both are updated."""
+    import torch
+
+    from monopick.kernels.observe import STATE_SLICES as S
+
+    expert, dropper = experts
+    state, n = obs["state"], obs["state"].shape[0]
+    policy = torch.arange(n) // (n // len(FAMILY))
+    white, purple, grip = state[:, S["white_pos"]], state[:, S["purple_pos"]], state[:, S["grip_pos"]]
+    rest = purple.clone()
+    rest[:, 2] += expert.stack_height
+    xy_tol, z_tol = expert.cfg.stack_tolerance
+    placed = ((white - rest)[:, :2].norm(dim=1) < xy_tol) & ((white - rest)[:, 2].abs() < z_tol)
+    since_placed.copy_(torch.where(obs["first"], -1, since_placed))
+    since_placed.copy_(torch.where((since_placed >= 0) | placed, since_placed + 1, since_placed))
+    dropped &= ~obs["first"]
+    opened = state[:, S["fingers"]].sum(1) > 1.75 * expert.white_size
+    actions = expert(obs)
+    still_closed = torch.zeros(n, 7)
+    still_closed[:, 6] = -1.0
+    waits = torch.tensor([0, 2**30, 0, 5, 20, 0])[policy]  # steps closed at the stack pose: hover closed for ever
+    actions = torch.where(((since_placed >= 0) & (since_placed < waits)).unsqueeze(1), still_closed, actions)
+    # hover backed off: once the fingers are open, the grip site goes to 0.8 release_distance above the cube
+    hover = white.clone()
+    hover[:, 2] += 0.8 * env.cfg.release_distance
+    back_off = torch.zeros(n, 7)
+    back_off[:, :3] = 0.3 * (hover - grip) / env.action_scale[:3]
+    back_off[:, 6] = 1.0
+    actions = torch.where(((policy == 2) & (since_placed >= 0) & opened).unsqueeze(1), back_off, actions)
+    # drop: the dropper (place_gap above release_distance) carries the cube over the purple one; let go there, hold
+    # the hand still with the fingers open while the cube falls, and leave the rest to the expert once it lies
+    to_drop = rest[:, 2] + dropper.cfg.place_gap - white[:, 2]
+    over = ((white - rest)[:, :2].norm(dim=1) < dropper.cfg.align_tolerance) & (to_drop.abs() < 0.004)
+    holding = state[:, S["grasping"]].squeeze(1) > 0.5
+    dropped |= (policy == 5) & over & holding
+    drop_actions = torch.where(dropped.unsqueeze(1), -still_closed, dropper(obs))
+    drop_actions = torch.where((dropped & placed).unsqueeze(1), actions, drop_actions)
+    return torch.where((policy == 5).unsqueeze(1), drop_actions, actions)
+
+
+def test_with_the_success_bonus_stacking_sooner_returns_more_than_stacking_later_or_never(rng):
+    """On the real env, each of a few random scenes played by every policy of :data:`FAMILY`: every policy that
+    stacks returns more than every one that does not, and an earlier stack more than a later one, undiscounted and
+    at gamma 0.99 (the bonus claims any gamma in (0, 1])."""
     import torch
 
     from monopick import PickPlaceEnv
-    from monopick.expert import ScriptedExpert
+    from monopick.expert import ExpertConfig, ScriptedExpert
 
-    settings = dict(num_envs=3, device="cpu", seed=4, image_size=8, episode_length=120)
-    paper, bonus = (PickPlaceEnv(EnvConfig(**settings, success_bonus=b)) for b in (False, True))
-    expert = ScriptedExpert(paper)
-    obs, _ = paper.reset(), bonus.reset()
-    stacked = torch.zeros(3, dtype=torch.bool)
-    for _ in range(110):
-        actions = expert(obs)
-        obs, r_paper, done_paper, *_ = paper.step(actions.clone())
-        _, r_bonus, done_bonus, *_, info = bonus.step(actions.clone())
-        assert torch.equal(done_paper, done_bonus)
-        w_dis, w_lif, w_ali, _ = paper.cfg.reward_weights
-        left = (paper.cfg.episode_length - info["episode_steps"]).float()
-        expected = r_paper + torch.where(done_bonus, (w_dis + w_lif + w_ali) * left, 0.0)
-        torch.testing.assert_close(r_bonus, expected, rtol=1e-6, atol=1e-5)
-        stacked |= done_bonus
-    assert stacked.all()  # every world stacked once, so the bonus was paid and checked
+    scenes, length = 3, 120
+    cfg = EnvConfig(num_envs=scenes * len(FAMILY), device="cpu", seed=int(rng.integers(10**6)), renderer="none",
+                    episode_length=length, success_bonus=True, success_settle_steps=3)  # fmt: skip
+    env = PickPlaceEnv(cfg)
+    obs = env.reset()
+    env.joint_q.copy_(env.joint_q[:scenes].repeat(len(FAMILY), 1))  # world p * scenes + w plays scene w
+    env.joint_qd.zero_()
+    obs = env.forward()
+    experts = ScriptedExpert(env), ScriptedExpert(env, ExpertConfig(place_gap=cfg.release_distance + 0.02))
+    n = cfg.num_envs
+    since_placed, dropped = torch.full((n,), -1), torch.zeros(n, dtype=torch.bool)
+    gammas = torch.tensor([1.0, 0.99])
+    returns, playing, stacked_at = torch.zeros(n, 2), torch.ones(n, dtype=torch.bool), torch.zeros(n, dtype=torch.int)
+    for _ in range(length):
+        obs, reward, terminated, truncated, info = env.step(family_actions(obs, experts, since_placed, dropped, env))
+        steps = info["episode_steps"]
+        returns += torch.where(playing, reward, 0.0).unsqueeze(1) * gammas ** (steps - 1).unsqueeze(1)
+        stacked_at = torch.where(playing & terminated, steps, stacked_at)
+        playing &= ~(terminated | truncated)
+    assert not playing.any()
+    stacked_at, returns = stacked_at.view(len(FAMILY), scenes), returns.view(len(FAMILY), scenes, 2)
+    assert (stacked_at[1:3] == 0).all()  # the hovering policies never stack ...
+    checked = 0
+    for w in range(scenes):
+        if stacked_at[0, w] == 0:
+            continue  # the expert missed this scene
+        stacks = stacked_at[:, w] > 0
+        assert (stacked_at[3:5, w] > stacked_at[0, w]).all()  # ... and the waiting ones stack later
+        for g in range(2):
+            got = returns[:, w, g]
+            assert got[stacks].min() > got[~stacks].max(), (w, g, stacked_at[:, w], got)
+            for p in range(len(FAMILY)):
+                later = stacks & (stacked_at[:, w] > stacked_at[p, w])
+                assert not stacks[p] or (got[later] < got[p]).all(), (w, g, p, stacked_at[:, w], got)
+        checked += 1
+    assert checked >= 2
+
+
+def test_the_success_bonus_is_refused_without_a_settled_stack_or_on_another_reward():
+    import pytest
+
+    EnvConfig(success_bonus=True, success_settle_steps=1).validate()
+    with pytest.raises(ValueError, match="success_bonus needs a settled stack, success_settle_steps >= 1"):
+        EnvConfig(success_bonus=True).validate()
+    for other in (dict(reward="staged"), dict(reward_weights=(0.1, 1.5, -2.0, 26.0))):
+        with pytest.raises(ValueError, match="success_bonus bounds Algorithm 3"):
+            EnvConfig(success_bonus=True, success_settle_steps=3, **other).validate()
+    EnvConfig(reward="staged", reward_weights=(0.1, 1.5, -2.0, 26.0)).validate()  # fine without the bonus
 
 
 def test_the_differentiable_reward_matches_the_kernel_and_central_differences_of_the_float64_reference(rng):

@@ -211,12 +211,13 @@ def test_resuming_a_run_logged_with_older_columns_rewrites_its_header(tmp_path):
 
 
 def test_env_settings_are_set_by_name_checked_and_kept_across_a_resume(tmp_path, capsys):
-    settings = ["--env", "success_bonus=true", "--env", "action_scale=0.03,0.03,0.03,0.2,0.2,0.2",
+    settings = ["--env", "success_bonus=true", "--env", "success_settle_steps=3",
+                "--env", "action_scale=0.03,0.03,0.03,0.2,0.2,0.2",
                 "--env", "episode_length=40", "--env", "scene.friction=2.5",
                 "--env", "scene.finger_damping=30"]  # fmt: skip
     run = train([*SMOKE, "--iterations", "1", *settings, "--out", str(tmp_path / "run")])
     saved = load_checkpoint(run / "checkpoint.pt")["env_config"]
-    assert saved["success_bonus"] is True and saved["episode_length"] == 40
+    assert saved["success_bonus"] is True and saved["success_settle_steps"] == 3 and saved["episode_length"] == 40
     assert saved["action_scale"] == (0.03, 0.03, 0.03, 0.2, 0.2, 0.2)
     assert saved["scene"] == {"friction": 2.5, "finger_damping": 30.0}  # both scene settings, merged
     task = trained_env_settings(str(run / "policy.pt"))  # what eval builds its env from

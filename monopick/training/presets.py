@@ -63,12 +63,14 @@ PRESETS: dict[str, dict[str, Any]] = {
     },
     "ppo-state-paper": {
         "doc": "the reference for ppo-state: the same PPO on the paper's task (Algorithm 3 reward, 60 Hz, 300-step "
-        "episodes, no grasped starts) with issue #23's settings (alpha 0.5, success bonus, 3 cm steps), no camera",
+        "episodes, no grasped starts) with issue #23's settings (alpha 0.5, success bonus, 3 cm steps), a stack "
+        "settled for 3 steps (the bonus needs one), no camera",
         "env": {
             "num_envs": 4096,
             "renderer": "none",
             "reward_alpha": 0.5,
             "success_bonus": True,
+            "success_settle_steps": 3,
             "action_scale": (0.03, 0.03, 0.03, 0.15, 0.15, 0.15),
         },
         "ppo": {"obs_mode": "state", "init_log_std": -1.0, "lr_schedule": "fixed", "lr": 3e-4},
@@ -82,6 +84,7 @@ PRESETS: dict[str, dict[str, Any]] = {
             "image_size": 64,
             "reward_alpha": 0.5,
             "success_bonus": True,
+            "success_settle_steps": 3,
             "action_scale": (0.03, 0.03, 0.03, 0.15, 0.15, 0.15),
         },
         "ppo": {
