@@ -5,7 +5,8 @@ colour tints, sensor noise, zoom (field of view) and the camera's mount offset.
 ``EnvConfig(appearance="train")`` randomises all of them mildly, for training. The other names are held out:
 each pushes one aspect outside the training ranges, for ``monopick eval --perturb NAME``. Off by default
 (``"none"``): the benchmark scene renders exactly as without this module. Draws are seeded by the env's seed and
-happen on the device, without a host sync.
+happen on the device, without a host sync; the drawn values, the generator's state and the noise seed are part of
+the env's ``state_dict``, so a resumed run renders what an unbroken one would.
 """
 
 from __future__ import annotations
@@ -80,7 +81,8 @@ class Appearance:
         self, camera: RayCastCamera, spec: Perturbation, num_envs: int, seed: int, device: torch.device
     ) -> None:
         self.spec, self.n, self.device = spec, num_envs, device
-        self.generator = torch.Generator(device=device).manual_seed(int(seed) * 7 + 3)
+        self.generator = torch.Generator(device=device)
+        self.reseed(seed)
         self.look = camera.plain_look()
         self.base_to_light = torch.tensor(tuple(camera.to_light), device=device)
         slot_world = np.repeat(np.arange(camera.world_count), np.diff(camera.world_slot_start))
@@ -145,3 +147,31 @@ class Appearance:
     def next_frame(self) -> None:
         """New sensor noise for the next render."""
         self.look.seed = (self.look.seed + 1) % (1 << 30)
+
+    def reseed(self, seed: int) -> None:
+        """Draw from ``seed``'s stream from now on: the next draw is a new object's first, built with ``seed``."""
+        self.generator.manual_seed(int(seed) * 7 + 3)
+
+    def state_dict(self) -> dict[str, torch.Tensor]:
+        """CPU copies of everything later draws and renders depend on: each world's drawn values (``values.*``, the
+        shapes of :attr:`tensors`), the generator's state (``generator``, uint8) and the sensor noise's seed
+        (``noise_seed``, int64 scalar)."""
+        state = {f"values.{name}": tensor.cpu().clone() for name, tensor in self.tensors.items()}
+        state["generator"] = self.generator.get_state()
+        state["noise_seed"] = torch.tensor(int(self.look.seed), dtype=torch.int64)
+        return state
+
+    def load_state_dict(self, state: dict[str, torch.Tensor]) -> None:
+        """Restore :meth:`state_dict` output of an object with the same spec and world count."""
+        missing = sorted(set(self.state_dict()) - set(state))
+        if missing:
+            raise ValueError(f"appearance state lacks {missing}: was it saved with another appearance?")
+        for name, tensor in self.tensors.items():
+            saved = torch.as_tensor(state[f"values.{name}"])
+            if saved.shape != tensor.shape:
+                raise ValueError(
+                    f"appearance state {name} has shape {tuple(saved.shape)}, this env {tuple(tensor.shape)}"
+                )
+            tensor.copy_(saved)
+        self.generator.set_state(torch.as_tensor(state["generator"]).cpu())
+        self.look.seed = int(state["noise_seed"])

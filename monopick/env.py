@@ -36,6 +36,8 @@ what you keep.
 
 from __future__ import annotations
 
+import warnings
+
 import newton
 import torch
 import warp as wp
@@ -149,7 +151,7 @@ class PickPlaceEnv:
                 self.reset_params.seed = int(seed)
                 b.counters["episode_count"].zero_()
                 if self.appearance is not None:
-                    self.appearance.generator.manual_seed(int(seed) * 7 + 3)
+                    self.appearance.reseed(seed)
             b.done.copy_(mask) if mask is not None else b.done.fill_(True)
             self._reset_done_worlds()
             b.done.fill_(False)
@@ -315,11 +317,29 @@ class PickPlaceEnv:
 
     def state_dict(self) -> dict[str, torch.Tensor]:
         """CPU copies of everything the next step depends on: loading it into an env of the same config continues
-        the run exactly (same observations, rewards and resets). For checkpoints, not for the step loop."""
-        return {name: wp.to_torch(array).cpu().clone() for name, array in self._stateful_arrays().items()}
+        the run exactly (same observations, images, rewards and resets). The device arrays by name, the scenes'
+        seed (``env.reset_seed``, moved by ``reset(seed=...)``) and, with an appearance, its draws, generator and
+        noise seed (``appearance.*``). For checkpoints, not for the step loop."""
+        state = {name: wp.to_torch(array).cpu().clone() for name, array in self._stateful_arrays().items()}
+        state["env.reset_seed"] = torch.tensor(int(self.reset_params.seed), dtype=torch.int64)
+        if self.appearance is not None:
+            state.update({f"appearance.{k}": v for k, v in self.appearance.state_dict().items()})
+        return state
+
+    def _load_appearance(self, state: dict[str, torch.Tensor]) -> None:
+        if state:
+            self.appearance.load_state_dict(state)
+            return
+        warnings.warn(
+            "the environment state holds no appearance draws (saved before they were): every world keeps this env's "
+            "first draws from the config's seed, so the images differ from those of the run that saved it",
+            stacklevel=3,
+        )
 
     def load_state_dict(self, state: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-        """Restore :meth:`state_dict` output and return the observation it holds (as :meth:`reset` would)."""
+        """Restore :meth:`state_dict` output and return the observation it holds (as :meth:`reset` would). A state
+        saved before ``env.reset_seed`` and ``appearance.*`` were still loads: the scenes then follow the config's
+        seed, and the appearance keeps this env's first draws (a warning says its images differ from the saver's)."""
         arrays = self._stateful_arrays()
         missing = sorted(set(arrays) - set(state))
         if missing:
@@ -332,6 +352,10 @@ class PickPlaceEnv:
                     " was it saved with another num_envs or image_size?"
                 )
             target.copy_(torch.as_tensor(state[name]))
+        if "env.reset_seed" in state:  # else the config's seed: right unless the saver called reset(seed=...)
+            self.reset_params.seed = int(state["env.reset_seed"])
+        if self.appearance is not None:
+            self._load_appearance({k[len("appearance.") :]: v for k, v in state.items() if k.startswith("appearance.")})
         self.check_actions.restart_from_counts()
         self._needs_reset = False
         return self.obs

@@ -1,5 +1,5 @@
 """Image perturbations (monopick.appearance, kernels/look.py): each aspect against a reference rendering without it,
-the held-out ranges outside the training ones, and the draws seeded and per world."""
+the held-out ranges outside the training ones, and the draws seeded, per world and saved with the env's state."""
 
 import math
 
@@ -141,3 +141,38 @@ def test_env_draws_per_world_seeded_and_anew_at_each_reset():
     for bad, message in (({"appearance": "fog"}, "appearance"), ({"appearance": "dim", "renderer": "newton"}, "warp")):
         with pytest.raises(ValueError, match=message):
             EnvConfig(**bad).validate()
+
+
+def test_a_loaded_state_renders_what_the_unbroken_run_renders(tmp_path, rng):
+    """Save mid-run (after resets, a re-seeding and renders), then replay the same actions in a fresh env loaded
+    from the saved file: the same images and observations step for step, across episode resets (so across new
+    appearance draws after the load)."""
+    cfg = EnvConfig(num_envs=N, device="cpu", image_size=16, seed=int(rng.integers(999)), appearance="train",
+                    episode_length=5)  # fmt: skip
+
+    def random_actions() -> torch.Tensor:
+        return torch.as_tensor(rng.uniform(-1.0, 1.0, (N, 7)), dtype=torch.float32)
+
+    env = PickPlaceEnv(cfg)
+    env.reset()
+    for _ in range(int(rng.integers(2, 7))):
+        env.step(random_actions())
+    env.reset(seed=int(rng.integers(1000, 2000)))  # the scenes' and the draws' streams move to another seed
+    env.reset(mask=torch.as_tensor(rng.random(N) < 0.5))
+    for _ in range(int(rng.integers(1, 4))):
+        env.step(random_actions())
+    torch.save(env.state_dict(), tmp_path / "env.pt")
+    actions = [random_actions() for _ in range(12)]
+    unbroken = [{k: v.clone() for k, v in env.step(a)[0].items()} for a in actions]
+
+    resumed = PickPlaceEnv(cfg)
+    resumed.load_state_dict(torch.load(tmp_path / "env.pt", weights_only=True))
+    for step, (a, expected) in enumerate(zip(actions, unbroken, strict=True)):
+        obs = resumed.step(a)[0]
+        for key, value in expected.items():
+            assert torch.equal(obs[key], value), (step, key)
+    assert sum(int(o["first"].sum()) for o in unbroken) >= N  # every world began a new episode after the load
+    saved = torch.load(tmp_path / "env.pt", weights_only=True)
+    older = {k: v for k, v in saved.items() if not k.startswith(("appearance.", "env.reset_seed"))}
+    with pytest.warns(UserWarning, match="no appearance draws"):  # a state saved before these entries still loads
+        PickPlaceEnv(cfg).load_state_dict(older)
