@@ -80,6 +80,9 @@ class Physics:
     def __init__(self, model: newton.Model, policy_dt: float, substeps: int, **solver_settings) -> None:
         self.model = model
         self.solver = make_solver(model, **solver_settings)
+        # put_data leaves this one uninitialised: its slots past the live contacts, never read, would carry each
+        # process's stray memory into checkpoints, which then differ between two runs of one config
+        self.solver.mjw_data.contact.geomcollisionid.zero_()
         self.overflow = self.solver.mjw_data.overflow
         """(N,) int32: each world's MuJoCo-Warp overflows (``mujoco_warp.OverflowType`` bits) ORed over its life."""
         self.state = model.state()

@@ -1,5 +1,7 @@
-"""Data-parallel PPO with 2 gloo processes on the CPU: ranks stay identical and equal one process on all the data."""
+"""Data-parallel PPO with 2 gloo processes on the CPU: ranks stay identical and equal one process on all the data,
+and a run of 2 ranks resumes exactly."""
 
+import csv
 import os
 
 import pytest
@@ -10,6 +12,7 @@ import torch.multiprocessing as mp
 from monopick.rl.config import TrainConfig
 from monopick.rl.learner import Learner
 from monopick.rl.ppo import PPO
+from monopick.training.checkpoints import POLICY_FORMAT
 
 STEPS, ENVS_PER_RANK, STATE_DIM, UPDATES = 8, 6, 5, 3
 CFG = TrainConfig.from_flat(dict(obs_mode="state", horizon=STEPS, num_minibatches=1, mini_epochs=3, lr=3e-3, seed=4))
@@ -92,3 +95,52 @@ def test_train_cli_runs_two_ranks_with_gloo(tmp_path):
     with (tmp_path / "metrics.csv").open() as f:
         steps = [line.split(",")[1] for line in f.readlines()[1:]]
     assert steps == ["32", "64"]  # 2 ranks x 2 envs x horizon 8 per iteration
+
+
+def assert_identical(a, b, where: str = "") -> None:
+    """``a`` and ``b`` (a loaded checkpoint's nested dicts, lists, tensors and plain values) hold the same values,
+    NaN where NaN, bit for bit."""
+    assert type(a) is type(b), where
+    if isinstance(a, dict):
+        assert a.keys() == b.keys(), where
+        for key in a:
+            assert_identical(a[key], b[key], f"{where}.{key}")
+    elif isinstance(a, list | tuple):
+        assert len(a) == len(b), where
+        for k, (x, y) in enumerate(zip(a, b, strict=True)):
+            assert_identical(x, y, f"{where}[{k}]")
+    elif isinstance(a, torch.Tensor):
+        torch.testing.assert_close(a, b, rtol=0, atol=0, equal_nan=True, msg=where)
+    else:
+        assert a == b or (a != a and b != b), where  # a != a: NaN
+
+
+def test_a_two_rank_run_resumed_equals_the_unbroken_run(tmp_path):
+    """Two gloo ranks: 1 iteration, then --resume to 2, equals 2 iterations straight: the log, the policy and each
+    rank's checkpoint (its envs seeded seed + rank once, its own file accepted). Episodes of 3 steps end in both
+    iterations and one is under way in every env at the resume."""
+    from monopick.train import main
+    from monopick.training.checkpoints import load_checkpoint
+    from monopick.training.loop import checkpoint_path
+
+    run = ["--preset", "cpu-state", "--gpus", "2", "--device", "cpu", "--num-envs", "2", "--ppo-horizon", "4"]
+    run += ["--env", "episode_length=3", "--quiet"]
+    straight, resumed = tmp_path / "straight", tmp_path / "resumed"
+    assert main([*run, "--iterations", "2", "--out", str(straight)]) == 0
+    assert main([*run, "--iterations", "1", "--out", str(resumed)]) == 0
+    assert main([*run, "--iterations", "2", "--out", str(resumed), "--resume"]) == 0
+
+    def log(folder):
+        with (folder / "metrics.csv").open() as f:
+            rows = list(csv.DictReader(f))
+        return [{k: v for k, v in row.items() if k not in ("wall_s", "steps_per_s")} for row in rows]
+
+    assert [row["iteration"] for row in log(resumed)] == ["1", "2"] and float(log(resumed)[1]["episodes"]) > 0
+    assert log(resumed) == log(straight)
+    policy = load_checkpoint(resumed / "policy.pt", kind=POLICY_FORMAT)
+    assert_identical(policy, load_checkpoint(straight / "policy.pt", kind=POLICY_FORMAT))
+    for rank in (0, 1):
+        a, b = (load_checkpoint(checkpoint_path(folder, rank)) for folder in (straight, resumed))
+        assert a["iteration"] == b["iteration"] == 2, rank
+        assert a.pop("wall_s") > 0 and b.pop("wall_s") > 0
+        assert_identical(a, b, f"rank {rank}")
