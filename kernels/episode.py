@@ -78,6 +78,8 @@ class StepReport:
     """``terminated or truncated``: the reset kernel resets these worlds."""
     episode_steps: wp.array(dtype=wp.int32)
     episode_return: wp.array(dtype=float)
+    held: wp.array(dtype=wp.bool)
+    """The white cube is held after this step's physics (module doc): the one held test, also evaluation's."""
     grasped: wp.array(dtype=wp.bool)
     lifted_aligned: wp.array(dtype=wp.bool)
     stacked: wp.array(dtype=wp.bool)
@@ -169,6 +171,7 @@ def update_episodes(
     r.done[world] = terminated or truncated
     r.episode_steps[world] = steps
     r.episode_return[world] = ret
+    r.held[world] = held
     r.grasped[world] = grasped
     r.lifted_aligned[world] = lifted_aligned
     r.stacked[world] = stacked

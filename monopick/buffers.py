@@ -26,6 +26,7 @@ from .kernels.observe import STATE_DIM
 from .kernels.reward import RewardTerms
 
 INFO_KEYS = (
+    "held",
     "grasped",
     "lifted_aligned",
     "stacked",
@@ -42,13 +43,14 @@ INFO_KEYS = (
     "start_grasped",
     "final_state",
 )
-"""``info`` entries: the episode's phase flags, this step's reward terms, the episode's steps and return, faults
-counted over the env's life per world (blown-up physics, steps whose actions held NaN or inf, and the bitmask of
-MuJoCo-Warp's overflows, ``mujoco_warp.OverflowType``: contact or constraint buffers full, solver or line-search
-iteration limits reached ...), ``grasping`` (this step: the fingers closed on the white cube, lifted or not; the
-privileged state's entry :data:`~monopick.kernels.observe.STATE_SLICES` ``"grasping"``), ``start_grasped`` (the
-episode began with the cube in the gripper, ``EnvConfig.grasped_starts``) and the privileged state after the step's
-physics (for a world that finished, its last state)."""
+"""``info`` entries: ``held`` (this step: the white cube off the table in the grip, the one test that the phase
+flags and evaluation's failure causes use, :mod:`monopick.kernels.episode`), the episode's phase flags, this step's
+reward terms, the episode's steps and return, faults counted over the env's life per world (blown-up physics, steps
+whose actions held NaN or inf, and the bitmask of MuJoCo-Warp's overflows, ``mujoco_warp.OverflowType``: contact or
+constraint buffers full, solver or line-search iteration limits reached ...), ``grasping`` (this step: the fingers
+closed on the white cube, lifted or not; the privileged state's entry :data:`~monopick.kernels.observe.STATE_SLICES`
+``"grasping"``), ``start_grasped`` (the episode began with the cube in the gripper, ``EnvConfig.grasped_starts``) and
+the privileged state after the step's physics (for a world that finished, its last state)."""
 PHASE_FLAGS = ("grasped", "lifted_aligned", "stacked")
 """The episode's phase flags (``info`` entries, bool (N,)), in the order of the paper's Table 1."""
 _TERMS = ("r_dis", "r_lif", "r_ali", "r_sta")
@@ -80,7 +82,7 @@ class EnvBuffers:
             self.obs["depth"] = zeros(n, s, s)
         self.reward = zeros(n)
         self.terminated, self.truncated, self.done = zeros(n, dtype=flag), zeros(n, dtype=flag), zeros(n, dtype=flag)
-        self.info = {k: zeros(n, dtype=flag) for k in PHASE_FLAGS}
+        self.info = {k: zeros(n, dtype=flag) for k in ("held", *PHASE_FLAGS)}
         self.info.update({k: zeros(n) for k in _TERMS})
         self.info.update(episode_steps=zeros(n, dtype=count), episode_return=zeros(n))
         self.info.update(physics_resets=zeros(n, dtype=count), nonfinite_actions=zeros(n, dtype=count))
@@ -95,7 +97,8 @@ class EnvBuffers:
         terms = {k: f"info.{k}" for k in (*_TERMS, "grasping")}
         self.reward_terms = self._struct(RewardTerms(), reward="reward", **terms)
         report = {
-            k: f"info.{k}" for k in ("episode_steps", "episode_return", *PHASE_FLAGS, "start_grasped", "final_state")
+            k: f"info.{k}"
+            for k in ("episode_steps", "episode_return", "held", *PHASE_FLAGS, "start_grasped", "final_state")
         }
         self.report = self._struct(StepReport(), terminated="terminated", truncated="truncated", done="done", **report)
         counters = {k: f"counters.{k}" for k in self.counters}

@@ -6,7 +6,8 @@ left without an episode keeps stepping but is not counted, and the evaluation ru
 episodes has ended by itself (stack, time limit or physics reset): none is cut short by the batch. With the same
 policy, seed and E the same episodes get the same numbers, so the table is reproducible.
 
-Failure causes, judged from the privileged state at an episode's last step (``info["final_state"]``):
+Failure causes, judged at an episode's last step from its phase flags, the env's held test (``info["held"]``) and
+the privileged state (``info["final_state"]``):
 
 - ``never_grasped``: the white cube was never held;
 - ``purple_knocked_off``: the purple cube left the table top;
@@ -25,12 +26,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import torch
-import warp as wp
 from PIL import Image
 from tqdm import tqdm
 
 from .buffers import PHASE_FLAGS
-from .camera import make_camera, third_person_pose
+from .camera import ThirdPersonView
 from .env import PickPlaceEnv
 from .kernels.observe import STATE_SLICES
 from .policy import Policy
@@ -81,17 +81,15 @@ class EpisodeRecords:
         }
 
 
-def classify_failures(final_state: torch.Tensor, grasped, lifted_aligned, stacked, env: PickPlaceEnv) -> torch.Tensor:
-    """Cause index (N,) of each ending episode from its final privileged state (N, K); -1 where it stacked."""
-    spec, cfg = env.cfg.scene, env.cfg
-    s = STATE_SLICES
-    white, purple, grip = final_state[:, s["white_pos"]], final_state[:, s["purple_pos"]], final_state[:, s["grip_pos"]]
+def classify_failures(info: dict[str, torch.Tensor], env: PickPlaceEnv) -> torch.Tensor:
+    """Cause index (N,) of each ending episode from a step's ``info``: its phase flags, ``held`` (the env's own
+    test, :mod:`monopick.kernels.episode`) and the final privileged state (N, K); -1 where it stacked."""
+    spec = env.cfg.scene
+    purple = info["final_state"][:, STATE_SLICES["purple_pos"]]
     table_z = spec.table_center[2]
     offset = (purple[:, :2] - torch.tensor(spec.table_center[:2], device=purple.device)).abs().amax(dim=1)
     purple_off = (purple[:, 2] < table_z) | (offset > 0.5 * spec.table_size)
-    held = ((white - grip).norm(dim=1) < cfg.hold_distance) & (
-        white[:, 2] - 0.5 * spec.white_size > table_z + cfg.lift_min
-    )
+    held, grasped, lifted_aligned, stacked = (info[k] for k in ("held", *PHASE_FLAGS))
     cause = torch.full_like(stacked, FAILURE_CAUSES.index("timed_out"), dtype=torch.long)
     cause = torch.where(lifted_aligned & ~held, FAILURE_CAUSES.index("rolled_off"), cause)
     cause = torch.where(grasped & ~lifted_aligned & ~held, FAILURE_CAUSES.index("dropped"), cause)
@@ -137,8 +135,7 @@ def run_episodes(
         counted_now = ended & (episode_of_env >= 0)
         if bool(counted_now.any()):  # most steps end no counted episode: skip the bookkeeping
             slots = episode_of_env[counted_now]
-            final = info["final_state"]
-            cause = classify_failures(final, info["grasped"], info["lifted_aligned"], info["stacked"], env)
+            cause = classify_failures(info, env)
             for name in PHASE_FLAGS:
                 getattr(records, name)[slots] = info[name][counted_now]
             records.steps[slots] = info["episode_steps"][counted_now]
@@ -175,9 +172,7 @@ class FailureRecorder:
         n, s, t = env.num_envs, env.image_size, env.cfg.episode_length
         self.eye = torch.zeros(t, n, 3, s, s, dtype=torch.uint8, device=env.device)
         self.side = torch.zeros_like(self.eye)
-        self.side_frame = torch.zeros(n, 3, s, s, dtype=torch.uint8, device=env.device)
-        self.side_camera = make_camera(env.cfg.renderer, env.model, s, s, 60.0)
-        self.side_poses = wp.array([third_person_pose(env.cfg.scene)] * n, dtype=wp.transform, device=env.wp_device)
+        self.side_view = ThirdPersonView(env.model, env.cfg.scene, n, s, renderer=env.cfg.renderer)
         self.saved = {cause: 0 for cause in FAILURE_CAUSES}
         self.written: list[Path] = []
 
@@ -186,8 +181,7 @@ class FailureRecorder:
             step = self.env.episode_step.long().clamp(max=self.eye.shape[0] - 1)
             envs = torch.arange(self.env.num_envs, device=self.env.device)
             self.eye[step, envs] = obs["rgb"]
-            self.side_camera.render(self.env.state, self.side_poses, wp.from_torch(self.side_frame))
-            self.side[step, envs] = self.side_frame
+            self.side[step, envs] = self.side_view.render(self.env.state)
             return policy(obs)
 
         return recorded
@@ -195,9 +189,7 @@ class FailureRecorder:
     def on_step(self, obs, episode_of_env, ended, info) -> None:
         if all(count >= self.per_cause for count in self.saved.values()) or not bool(ended.any()):
             return
-        cause = classify_failures(
-            info["final_state"], info["grasped"], info["lifted_aligned"], info["stacked"], self.env
-        )
+        cause = classify_failures(info, self.env)
         for env in (ended & (episode_of_env >= 0) & (cause >= 0)).nonzero().flatten().tolist():
             name = FAILURE_CAUSES[int(cause[env])]
             if self.saved[name] >= self.per_cause:

@@ -5,8 +5,9 @@ import pytest
 import torch
 
 from monopick import EnvConfig, PickPlaceEnv
-from monopick.evaluate import FAILURE_CAUSES, run_episodes
+from monopick.evaluate import FAILURE_CAUSES, classify_failures, run_episodes
 from monopick.expert import ScriptedExpert
+from monopick.kernels.observe import STATE_SLICES
 
 
 def make_env(n: int, **overrides) -> PickPlaceEnv:
@@ -48,6 +49,32 @@ def test_expert_counts_match_its_logged_flags():
     assert row["stack"] >= 5 and row["episodes"] == 6
     assert sum(row["failures"].values()) == 6 - row["stack"]
     assert row["mean_steps"] is not None and 30 < row["mean_steps"] < 300
+
+
+def test_held_is_reported_per_step_and_decides_dropped_against_timed_out(rng):
+    """``info["held"]`` is the held test of the module doc of :mod:`monopick.kernels.episode`, against a float64
+    reference on the final state under the expert (cube on the table, in hand, let go), and it alone tells a dropped
+    cube from one still held when time ran out."""
+    env = PickPlaceEnv(EnvConfig(num_envs=6, device="cpu", seed=int(rng.integers(1000)), renderer="none"))
+    spec, cfg = env.cfg.scene, env.cfg
+    obs, expert = env.reset(), ScriptedExpert(env)
+    compared = held_steps = 0
+    for _ in range(150):
+        obs, _, _, _, info = env.step(expert(obs))
+        state = info["final_state"].double()
+        distance = (state[:, STATE_SLICES["white_pos"]] - state[:, STATE_SLICES["grip_pos"]]).norm(dim=1)
+        lift = state[:, 2] - 0.5 * spec.white_size - spec.table_center[2]
+        clear = ((distance - cfg.hold_distance).abs() > 1e-5) & ((lift - cfg.lift_min).abs() > 1e-5)  # no ties
+        reference = (distance < cfg.hold_distance) & (lift > cfg.lift_min)
+        assert torch.equal(info["held"][clear], reference[clear])
+        compared, held_steps = compared + int(clear.sum()), held_steps + int(info["held"].sum())
+    assert compared > 0.99 * 150 * 6 and 100 < held_steps < 0.9 * compared  # both outcomes were met
+    ended = {"final_state": info["final_state"].clone(), "held": torch.arange(6) % 2 == 0}
+    ended["final_state"][:, STATE_SLICES["purple_pos"]] = torch.tensor(spec.table_center) + 0.03  # on the table
+    ended.update(grasped=torch.ones(6, dtype=torch.bool), lifted_aligned=torch.zeros(6, dtype=torch.bool))
+    ended["stacked"] = torch.zeros(6, dtype=torch.bool)
+    causes = [FAILURE_CAUSES[i] for i in classify_failures(ended, env).tolist()]
+    assert causes == ["timed_out", "dropped"] * 3
 
 
 @pytest.mark.parametrize("episodes", [0, -1, 2.5, True])
