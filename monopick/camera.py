@@ -1,10 +1,11 @@
-"""Eye-in-hand cameras for the environment: one interface, two back ends.
+"""Cameras for the environment: one interface, two back ends, and the third-person view beside the table.
 
 - ``"warp"`` (default): :class:`monopick.raycaster.RayCastCamera`, our ray caster specialised for this scene.
 - ``"newton"``: Newton's :class:`newton.sensors.SensorCamera`, kept as the reference.
 
 Both write uint8 (N, 3, H, W) images in place into a buffer the caller owns (a torch tensor seen through
-``wp.from_torch``), looking along the camera frame's -z axis with +y up.
+``wp.from_torch``), looking along the camera frame's -z axis with +y up. :class:`ThirdPersonView` is the one
+third-person view that episode videos and evaluation's failure GIFs show.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from collections.abc import Sequence
 
 import newton
 import numpy as np
+import torch
 import warp as wp
 from newton.sensors import SensorCamera
 
@@ -43,12 +45,6 @@ def unpack_rgba(packed_in: wp.array3d(dtype=wp.uint32), rgb_out: wp.array4d(dtyp
     rgb_out[view, 0, row, col] = wp.uint8(p & wp.uint32(0xFF))
     rgb_out[view, 1, row, col] = wp.uint8((p >> wp.uint32(8)) & wp.uint32(0xFF))
     rgb_out[view, 2, row, col] = wp.uint8((p >> wp.uint32(16)) & wp.uint32(0xFF))
-
-
-def third_person_pose(spec: SceneSpec) -> wp.transform:
-    """A fixed camera beside the table that sees the arm, the table top and both cubes (the paper's Figures 1, 4)."""
-    tx, ty, _ = spec.table_center
-    return look_at((tx + 1.0, ty - 0.2, 0.75), (tx - 0.05, ty - 0.3, 0.2))
 
 
 class NewtonCamera:
@@ -104,3 +100,34 @@ def make_camera(
     if name == "none":
         raise ValueError("renderer 'none' builds no camera: choose 'warp' or 'newton' to render images")
     raise ValueError(f"unknown renderer {name!r}; choose one of {RENDERERS}")
+
+
+THIRD_PERSON_FOV_DEG = 60.0
+"""Horizontal field of view of the third-person view [deg]."""
+
+
+def third_person_pose(spec: SceneSpec) -> wp.transform:
+    """A fixed camera beside the table that sees the arm, the table top and both cubes (the paper's Figures 1, 4)."""
+    tx, ty, _ = spec.table_center
+    return look_at((tx + 1.0, ty - 0.2, 0.75), (tx - 0.05, ty - 0.3, 0.2))
+
+
+class ThirdPersonView:
+    """The first ``views`` worlds seen from :func:`third_person_pose` at :data:`THIRD_PERSON_FOV_DEG`, ``size`` px
+    square, by the back end ``renderer`` (with shadows where it casts them: ``"warp"``).
+
+    Attributes:
+        frames: uint8 (views, 3, size, size) on the model's device, rewritten by every :meth:`render`.
+    """
+
+    def __init__(self, model: newton.Model, spec: SceneSpec, views: int, size: int, renderer: str = "warp") -> None:
+        shadows = renderer == "warp"
+        self.camera = make_camera(renderer, model, size, size, THIRD_PERSON_FOV_DEG, shadows=shadows)
+        self.poses = wp.array([third_person_pose(spec)] * views, dtype=wp.transform, device=model.device)
+        self.frames = torch.zeros(views, 3, size, size, dtype=torch.uint8, device=wp.device_to_torch(model.device))
+        self._frames_out = wp.from_torch(self.frames)
+
+    def render(self, state: newton.State) -> torch.Tensor:
+        """Render ``state`` into :attr:`frames` and return it."""
+        self.camera.render(state, self.poses, self._frames_out)
+        return self.frames

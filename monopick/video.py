@@ -16,12 +16,10 @@ from types import TracebackType
 
 import numpy as np
 import torch
-import warp as wp
 from PIL import Image
 
-from .camera import third_person_pose
+from .camera import ThirdPersonView
 from .env import PickPlaceEnv
-from .raycaster import RayCastCamera
 from .viz import mosaic
 
 SUFFIXES = (".mp4", ".gif")
@@ -51,10 +49,7 @@ class EpisodeVideo:
             raise ValueError(f"video needs worlds >= 1, size >= 8 and fps >= 1, got {worlds}, {size}, {fps}")
         self.env, self.fps, self.max_steps = env, fps, steps
         self.stride = max(1, round(1.0 / (env.cfg.policy_dt * fps)))
-        count = min(worlds, env.num_envs)
-        self.camera = RayCastCamera(env.model, size, size, fov_deg=60.0, shadows=True)
-        self.poses = wp.array([third_person_pose(env.cfg.scene)] * count, dtype=wp.transform, device=env.wp_device)
-        self.third = torch.zeros(count, 3, size, size, dtype=torch.uint8, device=env.device)
+        self.third = ThirdPersonView(env.model, env.cfg.scene, min(worlds, env.num_envs), size)
         self.steps = 0
         self.frames = 0
         self._gif: list[Image.Image] = []
@@ -74,8 +69,8 @@ class EpisodeVideo:
         self.steps += 1
         if (self.steps - 1) % self.stride or (self.max_steps is not None and self.steps > self.max_steps):
             return
-        self.camera.render(self.env.state.body_q, self.poses, wp.from_torch(self.third))
-        eye, side = mosaic(obs["rgb"][:, -3:]).permute(2, 0, 1), mosaic(self.third).permute(2, 0, 1)
+        side = mosaic(self.third.render(self.env.state)).permute(2, 0, 1)
+        eye = mosaic(obs["rgb"][:, -3:]).permute(2, 0, 1)
         scale = max(1, round(side.shape[1] / eye.shape[1]))
         eye = eye.repeat_interleave(scale, dim=1).repeat_interleave(scale, dim=2)  # nearest-neighbour upscale
         gap = 4

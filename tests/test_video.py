@@ -3,6 +3,7 @@
 import imageio.v3 as iio
 import numpy as np
 import pytest
+import torch
 
 from monopick import EnvConfig, PickPlaceEnv
 from monopick.cli import main as cli
@@ -30,6 +31,19 @@ def test_frames_show_the_camera_mosaic_beside_the_third_person_grid(tmp_path):
     assert np.abs(decoded - eye).mean() < 8  # lossy H.264, but the same picture
     side = frames[:, : 2 * 48 + 1, eye.shape[1] + 4 :]
     assert side.std() > 10 and np.abs(side[0].astype(int) - side[-1]).mean() > 0.2  # the arm moves in the grid
+
+
+def test_videos_and_failure_gifs_show_the_same_third_person_view(tmp_path):
+    from monopick.evaluate import FailureRecorder
+
+    env = PickPlaceEnv(EnvConfig(num_envs=3, device="cpu", seed=4, image_size=24))
+    obs, expert = env.reset(), ScriptedExpert(env)
+    for _ in range(5):
+        obs, *_ = env.step(expert(obs))
+    grid = EpisodeVideo(env, tmp_path / "clip.gif", worlds=2, size=24).third.render(env.state)
+    side = FailureRecorder(env, tmp_path).side_view.render(env.state)
+    assert grid.shape == (2, 3, 24, 24) and side.shape == (3, 3, 24, 24)
+    assert torch.equal(grid, side[:2]) and grid.float().std() > 10
 
 
 def test_demo_eval_and_train_write_videos(tmp_path, capsys):
