@@ -241,3 +241,55 @@ def test_rsl_rl_and_skrl_log_the_share_of_ended_episodes_not_a_per_step_rate():
     assert [len(x) for x in logged] == [0, 0, 4, 0, 0, 4]  # one entry per ended episode
     assert torch.cat(logged[:3]).mean().item() == 0.5  # what rsl_rl's logger computes over an iteration
     assert emitted[0] is None and emitted[1] is None and emitted[2].item() == 0.5 and emitted[5].item() == 0.0
+
+
+def test_the_adapters_read_their_ppo_settings_from_train_config(monkeypatch, rng, tmp_path):
+    """rl_games, rsl_rl and skrl take the PPO settings of :class:`TrainConfig`'s defaults, the one place they are
+    written: changed there (to fresh random values), every adapter's configuration follows."""
+    from monopick.integrations import rl_games_vecenv, rsl_rl_vecenv, skrl_wrapper
+    from monopick.rl.config import TrainConfig
+
+    uniform = lambda low, high: float(rng.uniform(low, high))  # noqa: E731
+    changed = TrainConfig().replace(
+        gamma=uniform(0.9, 0.999), gae_lambda=uniform(0.8, 0.99), lr=uniform(1e-4, 1e-3),
+        kl_threshold=uniform(0.005, 0.02), clip=uniform(0.1, 0.3), value_coef=uniform(1, 5),
+        entropy_coef=uniform(0, 0.01), max_grad_norm=uniform(0.5, 2), mini_epochs=int(rng.integers(2, 9)),
+        num_minibatches=2, bounds_loss_coef=uniform(0, 1e-3), init_log_std=uniform(-1, 0),
+    )  # fmt: skip
+    u, p = changed.update, changed.ppo
+    for module in (rl_games_vecenv, rsl_rl_vecenv, skrl_wrapper):
+        monkeypatch.setattr(module, "TrainConfig", lambda: changed)
+    rlg = rl_games_vecenv.paper_params(4, "cpu", tmp_path / "rlg", horizon=8)
+    rlg_cfg = rlg["config"]
+    assert (rlg_cfg["gamma"], rlg_cfg["tau"], rlg_cfg["learning_rate"], rlg_cfg["kl_threshold"]) == (
+        p.gamma, p.gae_lambda, u.lr, p.kl_threshold,
+    )  # fmt: skip
+    assert (rlg_cfg["e_clip"], rlg_cfg["critic_coef"], rlg_cfg["entropy_coef"], rlg_cfg["grad_norm"]) == (
+        p.clip, p.value_coef, p.entropy_coef, u.max_grad_norm,
+    )  # fmt: skip
+    assert (rlg_cfg["mini_epochs"], rlg_cfg["minibatch_size"], rlg_cfg["bounds_loss_coef"]) == (
+        u.mini_epochs, 8 * 4 // 2, p.bounds_loss_coef,
+    )  # fmt: skip
+    assert rlg["network"]["space"]["continuous"]["sigma_init"]["val"] == changed.model.init_log_std
+    rsl = rsl_rl_vecenv.train_config("state", horizon=8)
+    algo = rsl["algorithm"]
+    assert (algo["gamma"], algo["lam"], algo["learning_rate"], algo["desired_kl"], algo["clip_param"]) == (
+        p.gamma, p.gae_lambda, u.lr, p.kl_threshold, p.clip,
+    )  # fmt: skip
+    assert (algo["value_loss_coef"], algo["entropy_coef"], algo["max_grad_norm"], algo["num_learning_epochs"]) == (
+        0.5 * p.value_coef, p.entropy_coef, u.max_grad_norm, u.mini_epochs,
+    )  # fmt: skip
+    assert algo["num_mini_batches"] == 2
+    assert rsl["actor"]["distribution_cfg"]["init_std"] == pytest.approx(np.exp(changed.model.init_log_std))
+    env = skrl_wrapper.SkrlWrapper(PickPlaceEnv(EnvConfig(**dict(CFG, renderer="none"))))
+    agent = skrl_wrapper.paper_agent(env, str(tmp_path), horizon=8)
+    c = agent.cfg
+    kl_threshold = c.learning_rate_scheduler_kwargs[0]["kl_threshold"]  # skrl: one lr and scheduler per optimiser
+    assert (c.discount_factor, c.gae_lambda, c.learning_rate[0], kl_threshold) == (
+        p.gamma, p.gae_lambda, u.lr, p.kl_threshold,
+    )  # fmt: skip
+    assert (c.ratio_clip, c.value_clip, c.value_loss_scale, c.entropy_loss_scale, c.grad_norm_clip) == (
+        p.clip, p.clip, 0.5 * p.value_coef, p.entropy_coef, u.max_grad_norm,
+    )  # fmt: skip
+    assert (c.learning_epochs, c.mini_batches) == (u.mini_epochs, 2)
+    assert torch.equal(agent.models["policy"].log_std_parameter, torch.full((7,), changed.model.init_log_std))

@@ -4,10 +4,10 @@
 
 :func:`register` adds the vecenv ``MONOPICK`` and the env ``monopick`` to rl_games' registries; :func:`paper_params`
 is the rl_games configuration of the authors' task (``../shared/reference/facts.md``): ``a2c_continuous``, an MLP
-256-128-64 with ELU on the privileged state (their MLP baseline), a state-independent learned log-std initialised at
-0, gamma 0.99, lambda 0.95, lr 5e-4 with the KL-adaptive schedule (0.008), clip 0.2, entropy 0, critic coefficient 4
-with value clipping, grad norm 1, horizon 32, 5 mini-epochs in 4 minibatches, input / value / advantage
-normalisation, bounds loss 1e-4, time-out bootstrap.
+256-128-64 with ELU on the privileged state (their MLP baseline), a state-independent learned log-std, and the PPO
+settings of :class:`~monopick.rl.config.TrainConfig`'s defaults (the paper's, read from there: returns, KL-adaptive
+lr, clips, critic coefficient, grad norm, horizon, mini-epochs and minibatches, normalisations, bounds loss,
+time-out bootstrap).
 
 Observations: the env's own ``obs["state"]`` tensor (N, 23), on its device, no copy (rl_games stores it before the
 next step rewrites it). Pixels are not wired: rl_games' built-in networks take one tensor, and the paper's two-branch
@@ -39,6 +39,7 @@ from ..buffers import PHASE_FLAGS
 from ..config import EnvConfig, merge_env_settings, parse_env_setting, resolve_device
 from ..env import ACTION_DIM, PickPlaceEnv
 from ..kernels.observe import STATE_DIM
+from ..rl.config import TrainConfig, UpdateConfig
 from ..training.runlog import CSV_COLUMNS
 
 VECENV = "MONOPICK"
@@ -81,10 +82,11 @@ def register() -> None:
 
 def paper_params(
     num_envs: int, device: str, out: Path, seed: int = 0, max_frames: int = -1, max_epochs: int = -1,
-    env_config: dict[str, Any] | None = None,
+    env_config: dict[str, Any] | None = None, horizon: int = UpdateConfig.horizon,
 ) -> dict[str, Any]:  # fmt: skip
     """The rl_games ``params`` of the authors' MLP baseline on our env (module doc); runs write to ``out``."""
-    horizon = 32
+    paper = TrainConfig()
+    model, update, ppo = paper.model, paper.update, paper.ppo
     return {
         "seed": seed,
         "algo": {"name": "a2c_continuous"},
@@ -97,7 +99,7 @@ def paper_params(
                     "mu_activation": "None",
                     "sigma_activation": "None",
                     "mu_init": {"name": "default"},
-                    "sigma_init": {"name": "const_initializer", "val": 0},
+                    "sigma_init": {"name": "const_initializer", "val": model.init_log_std},
                     "fixed_sigma": True,
                 }
             },
@@ -115,26 +117,26 @@ def paper_params(
             "multi_gpu": False,
             "mixed_precision": False,
             "num_actors": num_envs,
-            "normalize_input": True,
-            "normalize_value": True,
-            "normalize_advantage": True,
-            "value_bootstrap": True,
+            "normalize_input": model.normalize_input,
+            "normalize_value": ppo.normalize_value,
+            "normalize_advantage": ppo.normalize_advantage,
+            "value_bootstrap": ppo.value_bootstrap,
             "reward_shaper": {"scale_value": 1.0},
-            "gamma": 0.99,
-            "tau": 0.95,
-            "learning_rate": 5e-4,
-            "lr_schedule": "adaptive",
-            "kl_threshold": 0.008,
-            "e_clip": 0.2,
-            "entropy_coef": 0.0,
-            "critic_coef": 4,
-            "clip_value": True,
-            "truncate_grads": True,
-            "grad_norm": 1.0,
+            "gamma": ppo.gamma,
+            "tau": ppo.gae_lambda,
+            "learning_rate": update.lr,
+            "lr_schedule": ppo.lr_schedule,  # rl_games keeps any other name than "adaptive" (or "linear") constant
+            "kl_threshold": ppo.kl_threshold,
+            "e_clip": ppo.clip,
+            "entropy_coef": ppo.entropy_coef,
+            "critic_coef": ppo.value_coef,
+            "clip_value": ppo.clip_value,
+            "truncate_grads": update.max_grad_norm > 0,
+            "grad_norm": update.max_grad_norm,
             "horizon_length": horizon,
-            "minibatch_size": horizon * num_envs // 4,
-            "mini_epochs": 5,
-            "bounds_loss_coef": 1e-4,
+            "minibatch_size": horizon * num_envs // update.num_minibatches,
+            "mini_epochs": update.mini_epochs,
+            "bounds_loss_coef": ppo.bounds_loss_coef,
             "score_to_win": 1e9,
             "max_epochs": max_epochs,
             "max_frames": max_frames,

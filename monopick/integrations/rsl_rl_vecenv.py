@@ -14,15 +14,17 @@ the env's tensors. Done = terminated | truncated; ``extras["time_outs"]`` = trun
 time-out bootstrap; ``extras["log"]`` carries the outcome (0 or 1) of each episode that ended in the step, so
 rsl_rl's mean over an iteration is the share of its episodes that grasped, lifted and aligned, and stacked.
 
-PPO settings follow the paper's rl_games ones where rsl_rl has them: horizon 32, 5 epochs in 4 minibatches, clip
-0.2, gamma 0.99, lambda 0.95, lr 5e-4 with the KL-adaptive schedule (0.008), entropy 0, value loss coefficient 2
-(rl_games' 4 times its 0.5), grad norm 1, input normalisation, initial std 1 (log-std 0). rsl_rl has no bounds loss
-and no value normalisation.
+PPO settings: :class:`~monopick.rl.config.TrainConfig`'s defaults (the paper's rl_games ones), read from there where
+rsl_rl has them: horizon, epochs and minibatches, clip (ratio and value), gamma, lambda, lr with the KL-adaptive
+schedule, entropy, value loss coefficient (half ``value_coef``: rl_games' critic loss carries a factor 0.5), grad
+norm, input normalisation, initial std (``exp(init_log_std)``). rsl_rl has no bounds loss and no value
+normalisation.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 from typing import Any
 
@@ -34,6 +36,7 @@ from tensordict import TensorDict
 from ..buffers import PHASE_FLAGS
 from ..config import EnvConfig, resolve_device
 from ..env import ACTION_DIM, PickPlaceEnv
+from ..rl.config import TrainConfig, UpdateConfig
 
 GROUPS = {
     "state": {"actor": ["state"], "critic": ["state"]},
@@ -81,14 +84,17 @@ class RslRlVecEnv(VecEnv):
         return self._obs, reward, ended, extras
 
 
-def train_config(obs: str = "state", horizon: int = 32) -> dict[str, Any]:
+def train_config(obs: str = "state", horizon: int = UpdateConfig.horizon) -> dict[str, Any]:
     """rsl_rl's ``train_cfg`` with the paper's PPO settings (module doc) for ``obs`` in :data:`GROUPS`."""
+    paper = TrainConfig()
+    model, update, ppo = paper.model, paper.update, paper.ppo
+    init_std = math.exp(model.init_log_std)
     actor: dict[str, Any] = {
         "class_name": "MLPModel",
         "hidden_dims": [256, 128, 64],
         "activation": "elu",
-        "obs_normalization": True,
-        "distribution_cfg": {"class_name": "GaussianDistribution", "init_std": 1.0, "std_type": "scalar"},
+        "obs_normalization": model.normalize_input,
+        "distribution_cfg": {"class_name": "GaussianDistribution", "init_std": init_std, "std_type": "scalar"},
     }
     if obs == "pixels":  # the paper's image branch: four 3x3 convs, each followed by a 2x2 max-pool
         actor["class_name"] = "CNNModel"
@@ -108,25 +114,25 @@ def train_config(obs: str = "state", horizon: int = 32) -> dict[str, Any]:
         "obs_groups": GROUPS[obs],
         "algorithm": {
             "class_name": "PPO",
-            "num_learning_epochs": 5,
-            "num_mini_batches": 4,
-            "clip_param": 0.2,
-            "gamma": 0.99,
-            "lam": 0.95,
-            "value_loss_coef": 2.0,
-            "entropy_coef": 0.0,
-            "learning_rate": 5e-4,
-            "max_grad_norm": 1.0,
-            "use_clipped_value_loss": True,
-            "schedule": "adaptive",
-            "desired_kl": 0.008,
+            "num_learning_epochs": update.mini_epochs,
+            "num_mini_batches": update.num_minibatches,
+            "clip_param": ppo.clip,
+            "gamma": ppo.gamma,
+            "lam": ppo.gae_lambda,
+            "value_loss_coef": 0.5 * ppo.value_coef,
+            "entropy_coef": ppo.entropy_coef,
+            "learning_rate": update.lr,
+            "max_grad_norm": update.max_grad_norm,
+            "use_clipped_value_loss": ppo.clip_value,
+            "schedule": ppo.lr_schedule,
+            "desired_kl": ppo.kl_threshold,
         },
         "actor": actor,
         "critic": {
             "class_name": "MLPModel",
             "hidden_dims": [256, 128, 64],
             "activation": "elu",
-            "obs_normalization": True,
+            "obs_normalization": model.normalize_input,
         },
     }
 

@@ -20,9 +20,10 @@ ended, the share of those episodes that grasped, lifted and aligned, and stacked
 many steps in which no episode ends as 0).
 
 :func:`paper_agent` builds skrl's PPO with the paper's settings where skrl has them: MLP 256-128-64 ELU for policy
-and value, state-independent log-std initialised at 0, horizon 32, 5 epochs in 4 minibatches, gamma 0.99, lambda
-0.95, lr 5e-4 with skrl's KL-adaptive scheduler (0.008), clip 0.2 (ratio and value), entropy 0, value loss scale 2
-(rl_games' 4 times its 0.5), grad norm 1, running standardisation of observations and values.
+and value, a state-independent log-std, and :class:`~monopick.rl.config.TrainConfig`'s defaults read from there
+(initial log-std, horizon, epochs and minibatches, gamma, lambda, lr with skrl's KL-adaptive scheduler, clip (ratio
+and value), entropy, value loss scale (half ``value_coef``: rl_games' critic loss carries a factor 0.5), grad norm),
+with running standardisation of observations and values.
 """
 
 from __future__ import annotations
@@ -42,6 +43,7 @@ from ..buffers import PHASE_FLAGS
 from ..config import EnvConfig, resolve_device
 from ..env import ACTION_DIM, PickPlaceEnv
 from ..kernels.observe import STATE_DIM
+from ..rl.config import TrainConfig, UpdateConfig
 
 
 class SkrlWrapper(Wrapper):
@@ -103,9 +105,11 @@ def _mlp(inputs: int, outputs: int) -> nn.Sequential:
 
 
 class Policy(GaussianMixin, Model):
-    """Gaussian policy: MLP mean, state-independent learned log-std (initially 0)."""
+    """Gaussian policy: MLP mean, state-independent learned log-std (initially ``init_log_std``)."""
 
-    def __init__(self, observation_space: Any, state_space: Any, action_space: Any, device: Any) -> None:
+    def __init__(
+        self, observation_space: Any, state_space: Any, action_space: Any, device: Any, init_log_std: float
+    ) -> None:
         Model.__init__(
             self, observation_space=observation_space, state_space=state_space, action_space=action_space, device=device
         )
@@ -113,7 +117,7 @@ class Policy(GaussianMixin, Model):
             self, clip_actions=False, clip_log_std=True, min_log_std=-20, max_log_std=2, role="policy"
         )
         self.net = _mlp(self.num_observations, self.num_actions)
-        self.log_std_parameter = nn.Parameter(torch.zeros(self.num_actions))
+        self.log_std_parameter = nn.Parameter(torch.full((self.num_actions,), init_log_std))
 
     def compute(self, inputs: dict[str, torch.Tensor], role: str = "") -> tuple[torch.Tensor, dict[str, Any]]:
         return self.net(inputs["observations"]), {"log_std": self.log_std_parameter}
@@ -133,7 +137,7 @@ class Value(DeterministicMixin, Model):
         return self.net(inputs["states"]), {}
 
 
-def paper_agent(env: SkrlWrapper, out: str, horizon: int = 32) -> Any:
+def paper_agent(env: SkrlWrapper, out: str, horizon: int = UpdateConfig.horizon) -> Any:
     """skrl's PPO agent with the paper's settings (module doc), logging under ``out``."""
     from skrl.agents.torch.ppo import PPO, PPO_CFG
     from skrl.memories.torch import RandomMemory
@@ -141,16 +145,19 @@ def paper_agent(env: SkrlWrapper, out: str, horizon: int = 32) -> Any:
     from skrl.resources.schedulers.torch import KLAdaptiveLR
 
     device, spaces = env.device, (env.observation_space, env.state_space, env.action_space)
-    models = {"policy": Policy(*spaces, device), "value": Value(*spaces, device)}
+    paper = TrainConfig()
+    update, ppo = paper.update, paper.ppo
+    models = {"policy": Policy(*spaces, device, paper.model.init_log_std), "value": Value(*spaces, device)}
     cfg = PPO_CFG(
-        rollouts=horizon, learning_epochs=5, mini_batches=4, discount_factor=0.99, gae_lambda=0.95,
-        learning_rate=5e-4, learning_rate_scheduler=KLAdaptiveLR,
-        learning_rate_scheduler_kwargs={"kl_threshold": 0.008},
+        rollouts=horizon, learning_epochs=update.mini_epochs, mini_batches=update.num_minibatches,
+        discount_factor=ppo.gamma, gae_lambda=ppo.gae_lambda, learning_rate=update.lr,
+        learning_rate_scheduler=KLAdaptiveLR, learning_rate_scheduler_kwargs={"kl_threshold": ppo.kl_threshold},
         observation_preprocessor=RunningStandardScaler,
         observation_preprocessor_kwargs={"size": env.observation_space, "device": device},
         state_preprocessor=RunningStandardScaler, state_preprocessor_kwargs={"size": env.state_space, "device": device},
         value_preprocessor=RunningStandardScaler, value_preprocessor_kwargs={"size": 1, "device": device},
-        grad_norm_clip=1.0, ratio_clip=0.2, value_clip=0.2, entropy_loss_scale=0.0, value_loss_scale=2.0,
+        grad_norm_clip=update.max_grad_norm, ratio_clip=ppo.clip, value_clip=ppo.clip if ppo.clip_value else 0.0,
+        entropy_loss_scale=ppo.entropy_coef, value_loss_scale=0.5 * ppo.value_coef,
         time_limit_bootstrap=True,
     )  # fmt: skip
     cfg.experiment.directory, cfg.experiment.experiment_name = out, "ppo"
