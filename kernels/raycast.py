@@ -88,7 +88,7 @@ def _linear_to_srgb_byte(c: float, srgb_table: wp.array(dtype=wp.vec2)) -> wp.ui
 
 
 @wp.func
-def _bounding_radius(geo_type: int, size: wp.vec3) -> float:
+def bounding_radius(geo_type: int, size: wp.vec3) -> float:
     """Radius [m] of a sphere about the shape origin that contains the shape; -1 for an unbounded plane."""
     r = -1.0
     if geo_type == GEO_SPHERE:
@@ -154,7 +154,7 @@ def prepare_slots(
     color = shape_color_in[shape]
     origin = wp.transform_get_translation(pose)
 
-    slot_sphere_out[slot] = wp.vec4(origin[0], origin[1], origin[2], _bounding_radius(geo_type, size))
+    slot_sphere_out[slot] = wp.vec4(origin[0], origin[1], origin[2], bounding_radius(geo_type, size))
     slot_rot_out[slot] = wp.transpose(wp.quat_to_matrix(wp.transform_get_rotation(pose)))
     slot_size_out[slot] = size
     slot_type_out[slot] = geo_type
@@ -435,7 +435,7 @@ def _hit_plane(o: wp.vec3, d: wp.vec3, size: wp.vec3) -> float:
 
 
 @wp.func
-def _hit_shape(geo_type: int, size: wp.vec3, o: wp.vec3, d: wp.vec3) -> float:
+def shape_hit_distance(geo_type: int, size: wp.vec3, o: wp.vec3, d: wp.vec3) -> float:
     """Nearest ray parameter ``t >= 0`` [m] of a shape-frame ray (unit ``d``) on the shape surface, else -1."""
     t = -1.0
     if geo_type == GEO_BOX:
@@ -461,7 +461,7 @@ def _hit_shape(geo_type: int, size: wp.vec3, o: wp.vec3, d: wp.vec3) -> float:
 
 
 @wp.func
-def _shape_normal(geo_type: int, size: wp.vec3, p: wp.vec3) -> wp.vec3:
+def shape_normal(geo_type: int, size: wp.vec3, p: wp.vec3) -> wp.vec3:
     """Outward unit normal, in the shape frame, at the shape-frame surface point ``p``."""
     n = wp.vec3(0.0, 0.0, 1.0)
     if geo_type == GEO_SPHERE:
@@ -523,7 +523,7 @@ def _occluded(
             if b + wp.sqrt(disc) < 0.0:
                 continue
         rot = slot_rot_in[k]
-        if _hit_shape(slot_type_in[k], slot_size_in[k], rot * rel, rot * d) >= 0.0:
+        if shape_hit_distance(slot_type_in[k], slot_size_in[k], rot * rel, rot * d) >= 0.0:
             return True
     return False
 
@@ -665,7 +665,7 @@ def render_views(
             if b + root < 0.0 or b - root >= best_t:
                 continue
         rot = slot_rot_in[k]
-        t = _hit_shape(slot_type_in[k], slot_size_in[k], rot * rel, rot * ray_d)
+        t = shape_hit_distance(slot_type_in[k], slot_size_in[k], rot * rel, rot * ray_d)
         if t >= 0.0 and t < best_t:
             best_t = t
             best = k
@@ -686,7 +686,7 @@ def render_views(
     rot = slot_rot_in[best]
     local_hit = rot * (hit - wp.vec3(sphere[0], sphere[1], sphere[2]))
     # Row vector times matrix applies the transpose: shape-to-world for the normal.
-    normal = _shape_normal(slot_type_in[best], slot_size_in[best], local_hit) * rot
+    normal = shape_normal(slot_type_in[best], slot_size_in[best], local_hit) * rot
 
     sky_weight = 0.5 * (wp.dot(normal, up_in) + 1.0)
     irradiance = ambient_ground_in + (ambient_sky_in - ambient_ground_in) * sky_weight

@@ -45,10 +45,10 @@ from .raycast import (
     GEO_CYLINDER,
     GEO_SPHERE,
     MAX_DISTANCE,
-    _bounding_radius,
-    _hit_shape,
-    _shape_normal,
+    bounding_radius,
     pixel_ray_direction,
+    shape_hit_distance,
+    shape_normal,
 )
 
 LAYERS = wp.constant(5)
@@ -328,7 +328,7 @@ def ray_chord(geo_type: int, size: wp.vec3, pose: wp.transform, o: wp.vec3, d: w
     depth (``hi < lo`` where it misses)."""
     centre = wp.transform_get_translation(pose)
     along = wp.dot(centre - o, d)
-    radius = _bounding_radius(geo_type, size) + widen_per_m * wp.max(along, 0.0)
+    radius = bounding_radius(geo_type, size) + widen_per_m * wp.max(along, 0.0)
     perp = wp.length(o + d * along - centre)
     lo = float(1.0)
     hi = float(0.0)
@@ -405,7 +405,7 @@ def soft_layers(
         pose = shape_pose_in[view, s]
         local_o = to_shape(pose, o)
         local_d = wp.quat_rotate_inv(wp.transform_get_rotation(pose), d)
-        t_hit = _hit_shape(shape_type_in[s], shape_size_in[s], local_o, local_d)
+        t_hit = shape_hit_distance(shape_type_in[s], shape_size_in[s], local_o, local_d)
         if t_hit >= NEAR and t_hit < behind_t:
             if t_hit < hit_t:
                 behind_t = hit_t
@@ -451,7 +451,7 @@ def soft_layers(
         # table under it) the ray passes within a hair of the one it does not hit first, which must not cover it.
         local_o = to_shape(pose, o)
         local_d = wp.quat_rotate_inv(wp.transform_get_rotation(pose), d)
-        if _hit_shape(geo_type, size, local_o, local_d) >= NEAR:
+        if shape_hit_distance(geo_type, size, local_o, local_d) >= NEAR:
             continue
         t_star = gap_minimiser(geo_type, size, pose, o, d, chord[0], hi)
         m_px = pixel_gap(geo_type, size, pose, o, d, t_star) * focal / forward
@@ -590,7 +590,7 @@ def soft_shade(
                     alpha = 1.0 - 0.5 * soft_falloff(-gap * focal / forward, edge_px_in, cutoff)
                 local_o = to_shape(pose, o)
                 local_d = wp.quat_rotate_inv(wp.transform_get_rotation(pose), d)
-                t_again = _hit_shape(geo_type, size, local_o, local_d)
+                t_again = shape_hit_distance(geo_type, size, local_o, local_d)
                 if t_again >= NEAR:
                     t_shade = t_again
                 t_depth = t_shade
@@ -607,7 +607,7 @@ def soft_shade(
                     ambient_sky_in, ambient_ground_in, to_light_in, light_color_in,
                 )  # fmt: skip
             else:
-                local_normal = _shape_normal(geo_type, size, local)
+                local_normal = shape_normal(geo_type, size, local)
                 if t_cover > 0.0:
                     local_normal = near_miss_normal(geo_type, size, local, to_shape(pose, o), local_d)
                 light = irradiance(rotation, local_normal, up_in, ambient_sky_in, ambient_ground_in, to_light_in,

@@ -11,16 +11,8 @@ import warp as wp
 
 from monopick.kernels import raycast
 from monopick.kernels.look import ViewLook
+from monopick.shape_slots import world_slots
 
-_RENDERED_TYPES = (
-    newton.GeoType.PLANE,
-    newton.GeoType.SPHERE,
-    newton.GeoType.CAPSULE,
-    newton.GeoType.ELLIPSOID,
-    newton.GeoType.CYLINDER,
-    newton.GeoType.BOX,
-    newton.GeoType.CONE,
-)
 _MAX_IMAGE_SIDE = 4096
 _DEFAULT_BACKGROUND = (0.62, 0.75, 0.88)
 _DEFAULT_BLOCK_DIM = 128
@@ -166,23 +158,28 @@ class RayCastCamera:
 
         up = np.zeros(3)
         up[int(model.up_axis)] = 1.0
-        self._up = wp.vec3(*up)
-        sky = _rgb(ambient, "ambient")
-        self._ambient_sky = sky
-        self._ambient_ground = sky if ambient_ground is None else _rgb(ambient_ground, "ambient_ground")
+        self.up = wp.vec3(*up)
+        """The model's up axis, world frame."""
+        self.ambient_sky = _rgb(ambient, "ambient")
+        """Linear ambient radiance on surfaces facing up."""
+        self.ambient_ground = self.ambient_sky if ambient_ground is None else _rgb(ambient_ground, "ambient_ground")
+        """Linear ambient radiance on surfaces facing down."""
         if light_color is None:
-            if max(sky) > 1.0:
+            if max(self.ambient_sky) > 1.0:
                 raise ValueError(f"ambient must be in [0, 1] when light_color is derived from it, got {ambient!r}")
-            light_color = [1.0 - c for c in sky]
-        self._light_color = _rgb(light_color, "light_color")
-        self._to_light = wp.vec3(*self._light_travel(light_dir, int(model.up_axis)) * -1.0)
+            light_color = [1.0 - c for c in self.ambient_sky]
+        self.light_color = _rgb(light_color, "light_color")
+        """Linear radiance of the directional light."""
+        self.to_light = wp.vec3(*self._light_travel(light_dir, int(model.up_axis)) * -1.0)
+        """The unperturbed unit vector towards the light, world frame."""
         self._shadow_light_fraction = float(shadow_light_fraction)
         bg = np.asarray(background, dtype=np.float64)
         if bg.shape != (3,) or not np.all((bg >= 0.0) & (bg <= 1.0)):
             raise ValueError(f"background must be an sRGB triple in [0, 1], got {background!r}")
-        self._background = wp.vec3i(*(int(round(c * 255.0)) for c in bg))
+        self.background = wp.vec3i(*(int(round(c * 255.0)) for c in bg))
+        """sRGB bytes (0 .. 255) of pixels that hit nothing."""
 
-        slot_shape, world_slot_start = self._world_slots(model)
+        slot_shape, world_slot_start = world_slots(model)
         self.slot_count = len(slot_shape)
         max_slots = max(int(np.diff(world_slot_start).max()), 1)
         self._slot_shape = wp.array(slot_shape, dtype=wp.int32, device=self.device)
@@ -206,8 +203,6 @@ class RayCastCamera:
         self.world_slot_start = world_slot_start
         """CSR offsets of each world's slots (numpy int32, ``world_count + 1``); global shapes have a slot in
         every world."""
-        self.to_light = self._to_light
-        """The unperturbed unit vector towards the light, world frame."""
         self._no_look = self.plain_look()
 
     def plain_look(self) -> ViewLook:
@@ -267,55 +262,6 @@ class RayCastCamera:
         if not np.isfinite(norm) or norm < 1.0e-9:
             raise ValueError(f"light_dir must be a finite non-zero 3-vector, got {light_dir!r}")
         return d / norm
-
-    def _world_slots(self, model: newton.Model) -> tuple[np.ndarray, np.ndarray]:
-        """Per-world shape lists: slot -> model shape, and the CSR offsets of each world's slots."""
-        world_count = self.world_count
-        if getattr(model, "_has_variant_rows", False):
-            # Body variants swap shapes at run time; the slot lists are fixed at construction.
-            raise ValueError("models with body variants (ModelBuilder.add_body_variants) are not supported")
-        if model.shape_count == 0:
-            return np.zeros(0, dtype=np.int32), np.zeros(world_count + 1, dtype=np.int32)
-        shape_type = model.shape_type.numpy()
-        shape_world = model.shape_world.numpy()
-        visible = (model.shape_flags.numpy() & int(newton.ShapeFlags.VISIBLE)) != 0
-        if model.shape_opacity is not None:
-            visible &= model.shape_opacity.numpy() > 0.0
-
-        unsupported = visible & ~np.isin(shape_type, [int(t) for t in _RENDERED_TYPES])
-        if np.any(unsupported):
-            shapes = np.flatnonzero(unsupported)
-            names = sorted({newton.GeoType(int(t)).name for t in shape_type[shapes]})
-            raise ValueError(
-                f"RayCastCamera renders only {', '.join(t.name for t in _RENDERED_TYPES)}; visible shapes "
-                f"{shapes[:10].tolist()}{'...' if len(shapes) > 10 else ''} are {', '.join(names)} "
-                "(hide them with ShapeConfig.is_visible=False)"
-            )
-        barrel = visible & (shape_type == int(newton.GeoType.CYLINDER)) & (model.shape_scale.numpy()[:, 2] != 0.0)
-        if np.any(barrel):
-            raise ValueError(f"barrel cylinders are not supported (shapes {np.flatnonzero(barrel)[:10].tolist()})")
-        bad_world = visible & ((shape_world < -1) | (shape_world >= world_count))
-        if np.any(bad_world):
-            shapes = np.flatnonzero(bad_world)[:10].tolist()
-            raise ValueError(f"shapes {shapes} belong to no world in [-1, {world_count})")
-
-        global_shapes = np.flatnonzero(visible & (shape_world == -1))
-        local = np.flatnonzero(visible & (shape_world >= 0))
-        local = local[np.argsort(shape_world[local], kind="stable")]
-        local_world = shape_world[local]
-        local_count = np.bincount(local_world, minlength=world_count)
-        world_slot_start = np.zeros(world_count + 1, dtype=np.int64)
-        np.cumsum(local_count + len(global_shapes), out=world_slot_start[1:])
-
-        slot_shape = np.empty(world_slot_start[-1], dtype=np.int32)
-        local_start = np.concatenate(([0], np.cumsum(local_count)[:-1]))
-        rank_in_world = np.arange(len(local)) - local_start[local_world]
-        slot_shape[world_slot_start[local_world] + rank_in_world] = local
-        first_global = world_slot_start[:-1] + local_count
-        slot_shape[(first_global[:, None] + np.arange(len(global_shapes))).ravel()] = np.tile(
-            global_shapes, world_count
-        )
-        return slot_shape, world_slot_start.astype(np.int32)
 
     def render(
         self,
@@ -409,14 +355,14 @@ class RayCastCamera:
                 self._slot_type,
                 self._slot_color,
                 self._slot_shape,
-                self._up,
-                self._ambient_sky,
-                self._ambient_ground,
-                self._to_light,
-                self._light_color,
+                self.up,
+                self.ambient_sky,
+                self.ambient_ground,
+                self.to_light,
+                self.light_color,
                 int(self.shadows),
                 self._shadow_light_fraction,
-                self._background,
+                self.background,
                 self._srgb_table,
                 look,
             ],

@@ -1,7 +1,10 @@
 """The differentiable camera: it becomes the hard camera as the edge narrows, and its gradients (poses, camera,
 colours) agree with central finite differences on random scenes; the torch bridge refuses what it cannot do."""
 
+import math
+
 import newton
+import numpy as np
 import pytest
 import torch
 import warp as wp
@@ -26,6 +29,39 @@ def test_the_soft_image_becomes_the_hard_one_as_the_edge_narrows():
     assert off[0] > off[1] > off[2] and off[2] < 0.01, off  # only pixels ever closer to a silhouette differ
     rgb, depth = camera.render(body_q, poses, edge_px=1.0)
     assert depth.shape == (3, 32, 32) and (depth > 0.05).float().mean() > 0.9
+
+
+def test_coverage_one_edge_width_off_a_silhouette_is_the_documented_0_18_and_0_82(rng):
+    """A white sphere under ambient light alone over black: a pixel's linear value is its coverage. At a ray that
+    passes ``w`` pixels outside the silhouette (``m`` from a dense float64 search of ``min_t sdf / t``), coverage
+    is ``(exp(-1) - exp(-16)) / (1 - exp(-16)) / 2 = 0.18``, 0.82 as far inside, and 0 and 1 from ``4 w`` on."""
+    radius, distance, size = rng.uniform(0.05, 0.15), rng.uniform(0.8, 1.2), 48
+    builder = newton.ModelBuilder()
+    builder.begin_world()
+    builder.add_shape_sphere(builder.add_body(), radius=radius, color=(1.0, 1.0, 1.0))
+    builder.end_world()
+    model = builder.finalize(device="cpu")
+    hard = RayCastCamera(model, size, size, fov_deg=40.0, ambient=1.0, light_color=0.0, background=(0.0, 0.0, 0.0))
+    camera = SoftCamera(hard)
+    body_q = torch.tensor([[0.0, 0, 0, 0, 0, 0, 1]])
+    pose = torch.tensor([list(look_at((0, 1e-9, distance), (0, 0, 0)))])  # a hair off +z: look_at needs a sideways
+    t = np.linspace(0.5 * distance, 1.5 * distance, 400001)
+    row = size // 2
+
+    def gap_px(col: int) -> float:
+        d = np.array([(col + 0.5 - size / 2), -(row + 0.5 - size / 2), -hard.focal_px])
+        d /= np.linalg.norm(d)
+        sdf = np.linalg.norm(t[:, None] * d - [0.0, 0.0, -distance], axis=1) - radius
+        return float((sdf / t).min() * hard.focal_px / -d[2])
+
+    gaps = np.array([gap_px(col) for col in range(size)])
+    at_w = 0.5 * (math.exp(-1) - math.exp(-16)) / (1 - math.exp(-16))
+    for side, expected in ((1.0, at_w), (-1.0, 1.0 - at_w)):
+        col = int(np.argmin(np.abs(gaps - 2.0 * side)))
+        for widths, coverage in ((1.0, expected), (4.0, 0.5 - 0.5 * side)):
+            rgb, _ = camera.render(body_q, pose, edge_px=abs(gaps[col]) / widths)
+            assert float(rgb[0, 0, row, col]) == pytest.approx(coverage, abs=2e-3), (side, widths)
+    assert at_w == pytest.approx(0.18, abs=0.005)
 
 
 def _random_scene(rng, worlds: int = 2, kinds=("box", "sphere", "capsule", "cylinder")):

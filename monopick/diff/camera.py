@@ -118,9 +118,9 @@ class SoftCamera:
         self.types = wp.array(types.astype(np.int32), dtype=wp.int32, device=hard.device)
         self.sizes = wp.array(model.shape_scale.numpy()[shapes[0]], dtype=wp.vec3, device=hard.device)
         self.base_colors = srgb_to_linear(torch.as_tensor(model.shape_color.numpy()[shapes], device=torch_device))
-        self.up, self.ambient_sky, self.ambient_ground = hard._up, hard._ambient_sky, hard._ambient_ground
-        self.to_light, self.light_color = hard._to_light, hard._light_color
-        bg = np.array([hard._background[i] for i in range(3)], dtype=np.float64) / 255.0
+        self.up, self.ambient_sky, self.ambient_ground = hard.up, hard.ambient_sky, hard.ambient_ground
+        self.to_light, self.light_color = hard.to_light, hard.light_color
+        bg = np.array([hard.background[i] for i in range(3)], dtype=np.float64) / 255.0
         self.background = wp.vec3(*srgb_to_linear(torch.tensor(bg)).tolist())
 
     @staticmethod
