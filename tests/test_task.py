@@ -233,6 +233,13 @@ def test_episode_stats_keep_grasped_starts_apart():
     out = stats.pop()
     assert out["episodes"] == 2 and out["stacked_rate"] == 0.0 and out["lifted_aligned_rate"] == 0.5
     assert out["grasped_start_stacked_rate"] == 1.0 and out["grasped_start_lifted_aligned_rate"] == 1.0
+    # an expert-driven episode (not counted) that began grasped is the expert's: in neither rate
+    both = dict(info, start_grasped=torch.tensor([True, True, False, False]))
+    stats.update(torch.full((4,), -0.5), ended & info["stacked"], ended & ~info["stacked"], both,
+                 counted=torch.tensor([False, True, True, True]))  # fmt: skip
+    out = stats.pop()
+    assert out["episodes"] == 1 and out["stacked_rate"] == 0.0
+    assert out["grasped_start_stacked_rate"] == 0.0 and out["grasped_start_lifted_aligned_rate"] == 1.0
 
 
 def test_a_policy_trained_on_the_shorter_state_acts_the_same_loaded_or_widened_for_a_fine_tune(rng):

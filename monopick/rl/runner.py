@@ -72,11 +72,13 @@ class EpisodeStats:
         :attr:`FLAGS` / :attr:`TERMS`, where present, feed the rates and term means. ``counted`` bool (N,): only
         these envs' steps and finished episodes enter the means (all when omitted). Episodes that began with the
         cube in the gripper (``info["start_grasped"]``) never enter them: their rates are kept apart
-        (``grasped_start_*`` in :meth:`pop`)."""
+        (``grasped_start_*`` in :meth:`pop`), over the ``counted`` ones alone too (an expert start that began
+        grasped is the expert's episode, not PPO's)."""
         ended = terminated | truncated
         if info is not None and "start_grasped" in info:
             began_grasped = info["start_grasped"]
-            finished = (ended & began_grasped).to(torch.float64)
+            finished = ended & began_grasped if counted is None else ended & began_grasped & counted
+            finished = finished.to(torch.float64)
             flags = [(info[k].to(torch.float64) * finished).sum() for k in self.FLAGS if k in info]
             if len(flags) == len(self.FLAGS):
                 self._grasped_starts += torch.stack([finished.sum(), *flags])
