@@ -13,5 +13,6 @@ date +%T; timeout 150 python3 -m benchmarks --gpu --only env_step physics render
 date +%T; timeout 80 python3 -m benchmarks.train_step --device cuda --num-envs 4096 --modes pixels state --networks paper fast 2>&1 | quiet | tail -6
 date +%T; NCCL_NVLS_ENABLE=0 timeout 40 python3 -m torch.distributed.run --standalone --nproc-per-node 1 -m monopick.train --preset gpu-state \
   --iterations 5 --out "$OUT/torchrun1" --quiet 2>&1 | quiet | tail -3
+date +%T; timeout 60 python3 -m pytest -q -o addopts="" -p no:cacheprovider tests/test_env.py -k stream 2>&1 | quiet | tail -3
 date +%T
 tar czf "$RETURN/checklist.tar.gz" -C "$OUT" . && cp "$OUT/all.log" "$RETURN/"

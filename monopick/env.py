@@ -56,6 +56,7 @@ from .kernels.reward import compute_reward
 from .kinematics import GripKinematics
 from .physics import make_physics
 from .scene import build_scene, default_joint_q
+from .warp_stream import on_torch_stream
 
 ACTION_DIM = 7
 __all__ = ["ACTION_DIM", "INFO_KEYS", "PickPlaceEnv", "STATE_DIM"]
@@ -83,7 +84,7 @@ class PickPlaceEnv:
         self.wp_device = wp.get_device(cfg.resolved_device())
         self.device = torch.device(wp.device_to_torch(self.wp_device))
 
-        with wp.ScopedDevice(self.wp_device):
+        with on_torch_stream(self.wp_device):
             self.model, self.index = build_scene(cfg.num_envs, cfg.scene, device=self.wp_device)
             self.layout = self.index.layout()
             self.physics = make_physics(
@@ -146,7 +147,7 @@ class PickPlaceEnv:
             )
         if self._needs_reset and mask is not None and not bool(mask.all()):
             raise RuntimeError("the first reset() must reset every world (pass no mask)")
-        with wp.ScopedDevice(self.wp_device):
+        with on_torch_stream(self.wp_device):
             if seed is not None:
                 self.reset_params.seed = int(seed)
                 b.counters["episode_count"].zero_()
@@ -167,7 +168,7 @@ class PickPlaceEnv:
         if self._needs_reset:
             raise RuntimeError("call reset() before the first step()")
         b = self.buffers
-        with wp.ScopedDevice(self.wp_device):
+        with on_torch_stream(self.wp_device):
             self._apply_actions(actions)
             self.check_actions.after_step()
             self.physics.step()
@@ -183,7 +184,7 @@ class PickPlaceEnv:
         """Recompute the body poses and every observation from the joint coordinates in ``env.state`` (as MuJoCo's
         ``mj_forward``), after code edited them between steps; returns the observation. The next step's IK then
         linearises at the edited pose."""
-        with wp.ScopedDevice(self.wp_device):
+        with on_torch_stream(self.wp_device):
             newton.eval_fk(self.model, self.state.joint_q, self.state.joint_qd, self.state)
             self._observe()
         return self.obs

@@ -241,3 +241,22 @@ def test_unvalidated_non_finite_actions_hold_the_arm_still_and_are_counted():
     assert torch.isfinite(obs["state"]).all() and torch.isfinite(reward).all()
     torch.testing.assert_close(obs["cpe"], before, atol=5e-3, rtol=0)
     assert env.info["nonfinite_actions"].tolist() == [3, 3]
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a GPU (benchmarks/gpu_checklist.sh runs it)")
+def test_a_step_inside_a_torch_stream_reads_what_torch_wrote_on_it():
+    """Warp's launches join torch's current stream (monopick.warp_stream): actions a slow torch op is still writing
+    on a side stream are read finished, so the step equals the same step on the default stream."""
+    cfg = EnvConfig(num_envs=64, device="cuda", renderer="none", seed=3)
+    default, side = PickPlaceEnv(cfg), PickPlaceEnv(cfg)
+    default.reset(), side.reset()
+    actions = torch.rand(64, 7, device="cuda", generator=torch.Generator("cuda").manual_seed(0)) * 2 - 1
+    want = default.step(actions.clone())[0]["state"].clone()
+    big = torch.randn(4096, 4096, device="cuda")
+    stream = torch.cuda.Stream()
+    stream.wait_stream(torch.cuda.current_stream())
+    with torch.cuda.stream(stream):
+        busy = (big @ big @ big)[0, 0] * 0.0  # queues ~0.1 s of work before the actions exist
+        got = side.step(actions + busy)[0]["state"].clone()
+    torch.cuda.synchronize()
+    torch.testing.assert_close(got, want)

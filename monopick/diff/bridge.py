@@ -22,6 +22,8 @@ from typing import Any
 import torch
 import warp as wp
 
+from ..warp_stream import on_torch_stream
+
 
 class TapedOp:
     """One differentiable Warp computation.
@@ -64,7 +66,7 @@ class _Function(torch.autograd.Function):
         out_views = {n: wp.from_torch(t, dtype=dtype, grad=out_grads[n]) for n, (t, dtype) in outputs.items()}
         device = wp.device_from_torch(tensors[0].device)
         tape = wp.Tape()
-        with wp.ScopedDevice(device), tape:
+        with on_torch_stream(device), tape:
             op.record(views, out_views)
         ctx.op, ctx.names, ctx.tape, ctx.device = op, names, tape, device
         ctx.grads, ctx.views, ctx.out_grads, ctx.out_views = grads, views, out_grads, out_views
@@ -83,7 +85,7 @@ class _Function(torch.autograd.Function):
         ctx.op.before_backward()
         for buffer, grad in zip(ctx.out_grads.values(), grad_outputs, strict=True):
             buffer.copy_(grad)
-        with wp.ScopedDevice(ctx.device):
+        with on_torch_stream(ctx.device):
             ctx.tape.backward(grads={view: view.grad for view in ctx.out_views.values()})
         ctx.tape = None
         return (None, None, *(ctx.grads.get(name) for name in ctx.names))

@@ -30,6 +30,7 @@ import torch
 import warp as wp
 
 from ..scene import SceneSpec
+from ..warp_stream import on_torch_stream
 from .bridge import TapedOp, apply
 
 
@@ -254,6 +255,6 @@ class CubePhysics:
         if not bool((mass > 0).all()):
             raise ValueError("mass must be positive")
         inputs = {name: tensor.to(torch.float32).contiguous() for name, tensor in given.items()}
-        with wp.ScopedDevice(self.device):
+        with on_torch_stream(self.device):
             (poses,) = apply(_Rollout(self, steps, record_every), **inputs)
         return poses
