@@ -64,7 +64,7 @@ def _metadata() -> dict:
 
 
 def _plot(results: list[dict], path: Path) -> None:
-    from monopick.plots import pyplot
+    from monopick.training.plots import pyplot
 
     plt = pyplot()
     fig, (rate_ax, cost_ax) = plt.subplots(1, 2, figsize=(10, 4))

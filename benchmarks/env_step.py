@@ -18,8 +18,7 @@ import torch
 
 from benchmarks.common import median_seconds, report
 from monopick import EnvConfig, PickPlaceEnv
-from monopick.camera import RENDERERS
-from monopick.physics import PHYSICS_BACKENDS
+from monopick.sim.config import PHYSICS_BACKENDS, RENDERERS
 
 
 def measure(num_envs: int, backend: str, args: argparse.Namespace) -> dict:

@@ -26,9 +26,9 @@ import warp as wp
 
 from benchmarks.common import report
 from monopick import EnvConfig, PickPlaceEnv
-from monopick.config import resolve_device
 from monopick.evaluate import run_episodes
-from monopick.expert import ScriptedExpert
+from monopick.sim.config import resolve_device
+from monopick.training.expert import ScriptedExpert
 
 REFERENCE = {"physics_substeps": 2, "solver_iterations": 20, "solver_ls_iterations": 10,
              "solver_integrator": "implicitfast", "solver_cone": "elliptic"}  # fmt: skip

@@ -16,10 +16,10 @@ import warp as wp
 
 from benchmarks.common import median_seconds, report
 from monopick import EnvConfig, PickPlaceEnv
-from monopick.camera import look_at
-from monopick.config import resolve_device
 from monopick.diff.camera import SoftCamera, to_srgb
 from monopick.kernels import soft_raycast
+from monopick.render.camera import look_at
+from monopick.sim.config import resolve_device
 
 
 def measure(num_envs: int, size: int, args: argparse.Namespace) -> dict:

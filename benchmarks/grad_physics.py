@@ -27,8 +27,8 @@ import warp as wp
 
 from benchmarks.common import report
 from monopick.diff.physics import CubePhysics, cube_on_table
-from monopick.physics import make_solver
-from monopick.scene import SceneSpec
+from monopick.sim.physics import make_solver
+from monopick.sim.scene_spec import SceneSpec
 
 G = 9.81
 

@@ -19,9 +19,9 @@ import torch
 
 from benchmarks.common import report
 from monopick import EnvConfig, PickPlaceEnv
-from monopick.expert import ScriptedExpert
 from monopick.kernels.observe import STATE_SLICES
 from monopick.policy import make_policy, trained_image_size
+from monopick.training.expert import ScriptedExpert
 
 PHASES = ("far", "near", "carry", "place")
 

@@ -15,9 +15,9 @@ import time
 import warp as wp
 
 from benchmarks.common import median_seconds, report
-from monopick.config import resolve_device
-from monopick.physics import make_solver
-from monopick.scene import build_scene
+from monopick.sim.config import resolve_device
+from monopick.sim.physics import make_solver
+from monopick.sim.scene import build_scene
 
 SUBSTEPS = 2
 DT = 1.0 / 120.0

@@ -23,9 +23,9 @@ from newton.sensors import SensorCamera
 
 from benchmarks.common import median_seconds
 from kernels import raycast
-from monopick.camera import look_at
-from monopick.config import resolve_device
-from monopick.raycaster import RayCastCamera, tile_divides
+from monopick.render.camera import look_at
+from monopick.render.raycaster import RayCastCamera, tile_divides
+from monopick.sim.config import resolve_device
 
 
 def standin_scene(
@@ -86,12 +86,12 @@ def standin_scene(
 def monopick_scene(
     num_envs: int, device: wp.context.Device
 ) -> tuple[newton.Model, newton.State, np.ndarray, np.ndarray]:
-    """The project's own scene (``monopick.scene.build_scene``) at its initial state, seen from above the table
+    """The project's own scene (``monopick.sim.scene.build_scene``) at its initial state, seen from above the table
     like an eye-in-hand camera: camera positions and targets as for :func:`standin_scene`."""
     try:
-        from monopick.scene import build_scene  # noqa: PLC0415
+        from monopick.sim.scene import build_scene  # noqa: PLC0415
     except ImportError as exc:
-        raise SystemExit(f"--scene monopick needs monopick.scene.build_scene: {exc}") from exc
+        raise SystemExit(f"--scene monopick needs monopick.sim.scene.build_scene: {exc}") from exc
     model, _ = build_scene(num_envs, device=str(device))
     state = model.state()
     newton.eval_fk(model, model.joint_q, model.joint_qd, state)

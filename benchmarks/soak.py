@@ -26,8 +26,8 @@ import warp as wp
 
 from benchmarks.common import report
 from monopick import EnvConfig, PickPlaceEnv
-from monopick.config import resolve_device
 from monopick.policy import make_policy, trained_image_size
+from monopick.sim.config import resolve_device
 
 OVERFLOWS = {
     "contacts": mujoco_warp.OverflowType.NARROWPHASE | mujoco_warp.OverflowType.BROADPHASE,

@@ -21,7 +21,7 @@ alone a policy that hovers at the stack pose until the time limit (hand backed o
 or the gripper still closed) collects more than one that stacks. With the bonus the stacking step ``t`` (of
 ``T = max_steps``, counted from 1) also pays ``success_bonus_rate`` ``b = 2 S`` for each of the ``T - t + 1`` steps
 from it to the limit, itself included. ``S`` bounds every step's reward, which lies in ``[0, S]``
-(:func:`monopick.kernel_params.step_reward_bound`: 29.6 with the authors' weights), and the stacking step's own
+(:func:`monopick.sim.kernel_params.step_reward_bound`: 29.6 with the authors' weights), and the stacking step's own
 reward ``R_t`` is > 0 (``r_sta = D_ae > release_distance`` there). So, for any discount ``gamma`` in (0, 1] (1: the
 undiscounted return), of two continuations of the same history up to step ``t - 1`` the one that stacks at ``t``
 returns more than
@@ -58,7 +58,7 @@ class EpisodeParams:
     max_steps: int
     success_bonus_rate: float
     """Paid on a successful step per step left before the time limit, that step included (0: the paper's reward
-    alone; ``monopick.kernel_params.success_bonus_rate``)."""
+    alone; ``monopick.sim.kernel_params.success_bonus_rate``)."""
     settle_steps: int
     """Steps in a row a stack must hold (0 or 1: the step that reaches it)."""
     settle_speed: float

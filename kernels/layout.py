@@ -4,7 +4,7 @@ Every world holds the same scene, so a local index is enough: body ``b`` of worl
 ``w * bodies_per_world + b``, and the same holds for joint coordinates (``coords_per_world``) and joint dofs
 (``dofs_per_world``). The arm's :data:`ARM_DOFS` revolute joints are consecutive from ``arm_first``; revolute and
 prismatic joints have one coordinate per dof, so for the robot's joints a coordinate index is also a dof index.
-``monopick.scene.build_scene`` checks both facts when it fills this struct.
+``monopick.sim.scene.build_scene`` checks both facts when it fills this struct.
 """
 
 import warp as wp

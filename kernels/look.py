@@ -1,6 +1,6 @@
 """Per-view appearance perturbations read by the ray caster's kernels (:mod:`monopick.kernels.raycast`): the light's
 direction and strength, a zoom (focal length scale), a camera-mount offset, a colour tint per shape slot and
-sensor noise. :mod:`monopick.appearance` draws them; an empty array leaves that aspect as the camera's own, so a
+sensor noise. :mod:`monopick.render.appearance` draws them; an empty array leaves that aspect as the camera's own, so a
 :class:`ViewLook` of empty arrays renders exactly the unperturbed image.
 """
 

@@ -1,5 +1,5 @@
 """Newton's joint arrays <-> MuJoCo's ``qpos`` / ``qvel`` / ``ctrl`` rows, one thread per world, for the MuJoCo C
-backend (:class:`monopick.physics.MuJoCoCPhysics`).
+backend (:class:`monopick.sim.physics.MuJoCoCPhysics`).
 
 Newton lays a world's joints out as MuJoCo does (checked against Newton's own conversion when the backend is
 built), with two differences, both at the cubes' free joints (parent and child frames at the body origin, centre of

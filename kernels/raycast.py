@@ -1,4 +1,4 @@
-"""Warp kernels of the batched ray-cast RGB camera (launched by :class:`monopick.raycaster.RayCastCamera`).
+"""Warp kernels of the batched ray-cast RGB camera (launched by :class:`monopick.render.raycaster.RayCastCamera`).
 
 Every world owns a contiguous run of *slots* (CSR layout, ``world_slot_start``): one slot per visible shape of
 that world followed by one slot per visible global shape (``shape_world == -1``), so a pixel only ever walks its

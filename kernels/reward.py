@@ -45,11 +45,10 @@ class RewardParams:
     release_distance: float
     """A stack counts once the grip site is this far from the white cube [m] (``EnvConfig.release_distance``)."""
     kind: int
-    """Index of the reward in :data:`REWARD_KINDS`."""
+    """Which reward: 0 Algorithm 3, 1 the staged reward (:mod:`monopick.kernels.staged`); the index of its name in
+    ``monopick.sim.config.REWARD_KINDS``."""
 
 
-REWARD_KINDS = ("paper", "staged")
-"""``RewardParams.kind`` by name: 0 Algorithm 3, 1 the staged reward (:mod:`monopick.kernels.staged`)."""
 GRASP_GAP_SLACK = wp.constant(0.004)
 """The finger gap of a grasp is at most the cube side plus this [m] (open fingers leave 8 cm) ..."""
 GRASP_GAP_SQUEEZE = wp.constant(0.02)

@@ -9,11 +9,11 @@ __all__ = ["EnvConfig", "PickPlaceEnv"]
 
 def __getattr__(name: str):
     if name == "EnvConfig":
-        from .config import EnvConfig
+        from .sim.config import EnvConfig
 
         return EnvConfig
     if name == "PickPlaceEnv":
-        from .env import PickPlaceEnv
+        from .sim.env import PickPlaceEnv
 
         return PickPlaceEnv
     raise AttributeError(f"module 'monopick' has no attribute {name!r}")

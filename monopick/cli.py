@@ -12,16 +12,15 @@ import torch
 import warp as wp
 from tqdm import tqdm
 
-from .appearance import PERTURBATIONS
-from .buffers import PHASE_FLAGS
 from .cli_args import in_flag_words, non_negative_int, positive_int
-from .config import EnvConfig
-from .env import PickPlaceEnv
 from .evaluate import PAPER_ROWS, FailureRecorder, markdown_table, run_episodes
-from .physics import PHYSICS_BACKENDS
 from .policy import BUILT_IN, PRETRAINED_DIR, make_policy, pretrained_paths, trained_env_settings, trained_image_size
-from .video import EpisodeVideo
-from .viz import mosaic, save_png
+from .render.perturbations import PERTURBATIONS
+from .render.viz import mosaic, save_png
+from .sim.buffers import PHASE_FLAGS
+from .sim.config import PHYSICS_BACKENDS, EnvConfig
+from .sim.env import PickPlaceEnv
+from .sim.video import EpisodeVideo
 
 DEFAULT_IMAGE_SIZE = 64
 
@@ -243,7 +242,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--perturb",
         action="append",
         choices=[name for name in PERTURBATIONS if name != "train"],
-        help="also evaluate each policy under this held-out image perturbation (monopick.appearance); repeatable",
+        help="also evaluate each policy under this held-out image perturbation (monopick.render.perturbations); "
+        "repeatable",
     )
     evaluate.add_argument(
         "--num-envs", type=positive_int, default=None, help="parallel envs (default: min(episodes, 256))"
@@ -308,7 +308,7 @@ def main(argv: list[str] | None = None) -> int:
             run_export_onnx(args)
             return 0
         if args.command == "compare":
-            from .plots import compare_runs
+            from .training.plots import compare_runs
 
             print(compare_runs([Path(r) for r in args.runs], Path(args.out), tuple(args.metrics)))
             return 0

@@ -29,11 +29,11 @@ import torch
 from PIL import Image
 from tqdm import tqdm
 
-from .buffers import PHASE_FLAGS
-from .camera import ThirdPersonView
-from .env import PickPlaceEnv
 from .kernels.observe import STATE_SLICES
 from .policy import Policy
+from .render.camera import ThirdPersonView
+from .sim.buffers import PHASE_FLAGS
+from .sim.env import PickPlaceEnv
 
 FAILURE_CAUSES = ("never_grasped", "purple_knocked_off", "dropped", "rolled_off", "timed_out")
 PAPER_ROWS = (
@@ -172,7 +172,7 @@ class FailureRecorder:
         n, s, t = env.num_envs, env.image_size, env.cfg.episode_length
         self.eye = torch.zeros(t, n, 3, s, s, dtype=torch.uint8, device=env.device)
         self.side = torch.zeros_like(self.eye)
-        self.side_view = ThirdPersonView(env.model, env.cfg.scene, n, s, renderer=env.cfg.renderer)
+        self.side_view = ThirdPersonView(env.model, env.cfg.scene.table_center, n, s, renderer=env.cfg.renderer)
         self.saved = {cause: 0 for cause in FAILURE_CAUSES}
         self.written: list[Path] = []
 

@@ -22,8 +22,8 @@ import torch
 import warp as wp
 
 from .cli_args import in_flag_words, positive_int
-from .config import resolve_device
 from .diff.search import Problem, SearchResult, evolution_strategy, gradient_descent
+from .sim.config import resolve_device
 
 DEMOS: dict[str, dict] = {
     "pose": {"iterations": 60, "lr": 0.05, "doc": "the white cube's x, y and yaw from one eye-in-hand image"},
@@ -92,7 +92,7 @@ def run(args: argparse.Namespace) -> dict:
 def _figures(demo: str, problem: Problem, figure: dict, gradient: SearchResult, search: SearchResult,
              out: Path) -> list[str]:  # fmt: skip
     try:
-        from .plots import pyplot
+        from .training.plots import pyplot
 
         plt = pyplot()
     except ImportError:

@@ -11,13 +11,13 @@ from pathlib import Path
 
 import torch
 
-from .env import ACTION_DIM, PickPlaceEnv
-from .expert import ScriptedExpert
-from .frames import FrameHistory
 from .kernels.observe import STATE_DIM
 from .rl.config import ModelConfig
 from .rl.networks import ActorCritic
+from .sim.env import ACTION_DIM, PickPlaceEnv
+from .sim.frames import FrameHistory
 from .training.checkpoints import POLICY_FORMAT, learner_config, load_checkpoint, network_weights
+from .training.expert import ScriptedExpert
 
 Policy = Callable[[dict[str, torch.Tensor]], torch.Tensor]
 BUILT_IN = ("expert", "random", "zero")

@@ -25,8 +25,8 @@ from typing import Any
 import warp as wp
 
 from .cli_args import in_flag_words, non_negative_float, non_negative_int, positive_int
-from .config import EnvConfig, merge_env_settings, parse_env_setting
 from .rl.config import ConfigError, TrainConfig, add_config_arguments, config_from_args
+from .sim.config import EnvConfig, merge_env_settings, parse_env_setting
 from .training.checkpoints import load_checkpoint
 from .training.loop import RunSpec, checkpoint_path, train_run
 from .training.presets import PRESETS

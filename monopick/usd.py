@@ -29,7 +29,7 @@ import torch
 import warp as wp
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdPhysics, UsdShade
 
-from .env import PickPlaceEnv
+from .sim.env import PickPlaceEnv
 
 CAMERA_FOCAL_LENGTH = 18.0
 """Focal length of the exported camera [mm]; the apertures follow from the field of view."""

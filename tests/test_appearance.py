@@ -1,5 +1,6 @@
-"""Image perturbations (monopick.appearance, kernels/look.py): each aspect against a reference rendering without it,
-the held-out ranges outside the training ones, and the draws seeded, per world and saved with the env's state."""
+"""Image perturbations (monopick.render.appearance, kernels/look.py): each aspect against a reference rendering
+without it, the held-out ranges outside the training ones, and the draws seeded, per world and saved with the env's
+state."""
 
 import math
 
@@ -8,9 +9,9 @@ import torch
 import warp as wp
 
 from monopick import EnvConfig, PickPlaceEnv
-from monopick.appearance import PERTURBATIONS, Perturbation
-from monopick.camera import look_at
-from monopick.raycaster import RayCastCamera
+from monopick.render.camera import look_at
+from monopick.render.perturbations import PERTURBATIONS, Perturbation
+from monopick.render.raycaster import RayCastCamera
 
 N, SIZE = 3, 48
 

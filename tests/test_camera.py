@@ -1,4 +1,4 @@
-"""Tests of :class:`monopick.raycaster.RayCastCamera` against Newton's ``SensorCamera`` and pinhole geometry.
+"""Tests of :class:`monopick.render.raycaster.RayCastCamera` against Newton's ``SensorCamera`` and pinhole geometry.
 
 Runs on the CPU; set ``MONOPICK_TEST_DEVICE=cuda:0`` to run on a GPU and ``MONOPICK_TEST_SEED`` to redraw scenes.
 """
@@ -15,9 +15,9 @@ import pytest
 import warp as wp
 from newton.sensors import SensorCamera
 
-from monopick.camera import look_at
 from monopick.kernels import raycast
-from monopick.raycaster import RayCastCamera
+from monopick.render.camera import look_at
+from monopick.render.raycaster import RayCastCamera
 
 BASE_SEED = int(os.environ.get("MONOPICK_TEST_SEED", "7"))
 DEVICE = os.environ.get("MONOPICK_TEST_DEVICE", "cpu")

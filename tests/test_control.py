@@ -4,9 +4,9 @@ import numpy as np
 import warp as wp
 
 from monopick import EnvConfig
-from monopick.kernel_params import control_params
 from monopick.kernels.control import actions_to_targets
-from monopick.scene import build_scene
+from monopick.sim.kernel_params import control_params
+from monopick.sim.scene import build_scene
 
 
 def test_dls_targets_match_float64_reference(rng):

@@ -10,10 +10,10 @@ import torch
 import warp as wp
 
 from monopick import EnvConfig, PickPlaceEnv
-from monopick.camera import look_at
 from monopick.diff.bridge import TapedOp, apply
 from monopick.diff.camera import SoftCamera, to_srgb
-from monopick.raycaster import RayCastCamera
+from monopick.render.camera import look_at
+from monopick.render.raycaster import RayCastCamera
 
 
 def test_the_soft_image_becomes_the_hard_one_as_the_edge_narrows():

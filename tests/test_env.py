@@ -6,9 +6,9 @@ import torch
 import warp as wp
 
 from monopick import EnvConfig, PickPlaceEnv
-from monopick.action_check import ActionCheck
-from monopick.env import INFO_KEYS
-from monopick.kinematics import quat_to_matrix, rotation_error
+from monopick.sim.action_check import ActionCheck
+from monopick.sim.env import INFO_KEYS
+from monopick.sim.kinematics import quat_to_matrix, rotation_error
 
 
 def make_env(renderer: str = "warp", **overrides) -> PickPlaceEnv:
@@ -32,7 +32,7 @@ def test_observation_and_step_contract(env):
     assert obs["first"].dtype == torch.bool and obs["first"].all()
     assert obs["rgb"].float().std() > 5  # the camera sees a scene, not a flat colour
     assert not torch.equal(obs["rgb"][0], obs["rgb"][1])  # each view shows its own world's cubes
-    # the two sources of the grip-site position (module doc of monopick.env) agree
+    # the two sources of the grip-site position (module doc of monopick.sim.env) agree
     torch.testing.assert_close(obs["cpe"], obs["state"][:, 14:17], atol=1e-3, rtol=0)
     obs, reward, terminated, truncated, info = env.step(torch.zeros(2, 7))
     assert reward.shape == (2,) and reward.dtype == torch.float32

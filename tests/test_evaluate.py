@@ -6,8 +6,8 @@ import torch
 
 from monopick import EnvConfig, PickPlaceEnv
 from monopick.evaluate import FAILURE_CAUSES, classify_failures, run_episodes
-from monopick.expert import ScriptedExpert
 from monopick.kernels.observe import STATE_SLICES
+from monopick.training.expert import ScriptedExpert
 
 
 def make_env(n: int, **overrides) -> PickPlaceEnv:

@@ -3,8 +3,8 @@
 import torch
 
 from monopick import EnvConfig, PickPlaceEnv
-from monopick.expert import ScriptedExpert
 from monopick.kernels.observe import STATE_SLICES
+from monopick.training.expert import ScriptedExpert
 
 
 def test_expert_stacks_at_least_90_percent_of_16_on_cpu():

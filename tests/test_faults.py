@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from monopick import EnvConfig, PickPlaceEnv
-from monopick.expert import ScriptedExpert
+from monopick.training.expert import ScriptedExpert
 
 
 def test_solver_settings_reach_mujoco_warp_and_bad_ones_are_named():

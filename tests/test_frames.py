@@ -3,7 +3,7 @@
 import pytest
 import torch
 
-from monopick.frames import FrameHistory
+from monopick.sim.frames import FrameHistory
 
 
 def observation(value: int, first: list[bool], side: int = 4) -> dict[str, torch.Tensor]:

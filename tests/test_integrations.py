@@ -58,7 +58,7 @@ def test_gymnasium_vector_env_shares_the_env_buffers_and_passes_the_single_env_c
     from gymnasium.utils.env_checker import check_env
     from gymnasium.vector import AutoresetMode
 
-    import monopick.gym  # noqa: F401  (registers the ids)
+    import monopick.integrations.gym  # noqa: F401  (registers the ids)
 
     envs = gym.make_vec("monopick/PickStack-v0", num_envs=4, **{k: v for k, v in CFG.items() if k != "num_envs"})
     assert envs.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
@@ -82,7 +82,7 @@ def test_gymnasium_same_step_autoreset_gives_what_gymnasiums_own_vector_env_give
     import gymnasium as gym
     from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
-    import monopick.gym  # noqa: F401
+    import monopick.integrations.gym  # noqa: F401
 
     settings = dict(device="cpu", renderer="none", max_episode_steps=3)
     ours = gym.make_vec("monopick/PickStack-State-v0", num_envs=2, numpy=True, seed=0, **settings).unwrapped
@@ -114,7 +114,7 @@ def test_gymnasium_same_step_autoreset_gives_what_gymnasiums_own_vector_env_give
 def test_gymnasium_seed_lists_are_one_seed_or_refused():
     import gymnasium as gym
 
-    import monopick.gym  # noqa: F401
+    import monopick.integrations.gym  # noqa: F401
 
     envs = gym.make_vec("monopick/PickStack-State-v0", num_envs=3, device="cpu").unwrapped
     one = envs.reset(seed=5)[0]["state"].clone()
@@ -129,7 +129,7 @@ def test_gymnasium_seed_lists_are_one_seed_or_refused():
 def test_gymnasium_refuses_bad_specs_with_clear_errors():
     import gymnasium as gym
 
-    import monopick.gym  # noqa: F401
+    import monopick.integrations.gym  # noqa: F401
 
     with pytest.raises(gym.error.Error, match="`v9`.*doesn.t exist"):
         gym.make_vec("monopick/PickStack-v9", num_envs=2)
@@ -138,7 +138,7 @@ def test_gymnasium_refuses_bad_specs_with_clear_errors():
     with pytest.raises(TypeError, match="unknown monopick env setting.*imagesize"):
         gym.make_vec("monopick/PickStack-v0", num_envs=2, imagesize=8)
     with pytest.raises(ValueError, match="observation keys"):
-        monopick.gym.PickStackVectorEnv(2, keys=("rgb", "depth"), device="cpu")
+        monopick.integrations.gym.PickStackVectorEnv(2, keys=("rgb", "depth"), device="cpu")
     with pytest.raises(ValueError, match="renderer='none' renders no image"):
         gym.make_vec("monopick/PickStack-Pixels-v0", num_envs=2, device="cpu", renderer="none")
 
@@ -146,7 +146,7 @@ def test_gymnasium_refuses_bad_specs_with_clear_errors():
 def test_the_state_variant_builds_no_camera():
     import gymnasium as gym
 
-    import monopick.gym  # noqa: F401
+    import monopick.integrations.gym  # noqa: F401
 
     envs = gym.make_vec("monopick/PickStack-State-v0", num_envs=2, device="cpu")
     obs, _ = envs.reset(seed=3)

@@ -52,7 +52,7 @@ def test_ppo_learns_to_carry_a_grasped_cube_over_the_purple_one_under_the_staged
     """The staged reward's order (carry pays more than reach) is what makes PPO hold the cube and bring it down
     over the purple one: with the carry stage paying less than reach, dropping the cube would pay and the rate
     stays at 0 (checked by hand against a kernel with the stages swapped)."""
-    from monopick.scene import SceneSpec
+    from monopick.sim.scene_spec import SceneSpec
 
     cfg = EnvConfig(
         num_envs=32,

@@ -6,8 +6,8 @@ import pytest
 import torch
 
 from monopick import EnvConfig, PickPlaceEnv
-from monopick.physics import MuJoCoCPhysics, make_solver
-from monopick.scene import build_scene
+from monopick.sim.physics import MuJoCoCPhysics, make_solver
+from monopick.sim.scene import build_scene
 
 POLICY_DT, SUBSTEPS = 1.0 / 30.0, 4
 
@@ -93,7 +93,7 @@ def test_the_backend_is_refused_off_the_cpu_and_unknown_backends_are_named():
 @pytest.mark.parametrize("friction, least, most", [(3.0, 6, 8), (1.0, 0, 2)])
 def test_the_expert_stacks_on_mujoco_c_at_the_presets_friction_and_slips_at_the_default(friction, least, most):
     """The ppo-state task's friction is what makes grasps hold under MuJoCo C (physics.GRASP_FRICTION_C)."""
-    from monopick.expert import ScriptedExpert
+    from monopick.training.expert import ScriptedExpert
     from monopick.training.presets import PRESETS
 
     # 8 s: the expert's phases at the preset's 0.5 m/s take longer than its 4 s episodes

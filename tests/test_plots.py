@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from monopick.cli import main as cli
-from monopick.plots import _curve, read_metrics
+from monopick.training.plots import _curve, read_metrics
 from monopick.training.runlog import CSV_COLUMNS
 
 

@@ -4,10 +4,10 @@ import numpy as np
 import warp as wp
 
 from monopick import EnvConfig
-from monopick.kernel_params import reset_params
 from monopick.kernels.episode import EpisodeCounters
 from monopick.kernels.reset import reset_worlds
-from monopick.scene import build_scene, default_joint_q
+from monopick.sim.kernel_params import reset_params
+from monopick.sim.scene import build_scene, default_joint_q
 
 
 def poisoned_counters(n: int) -> EpisodeCounters:

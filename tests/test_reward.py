@@ -5,9 +5,9 @@ import numpy as np
 import warp as wp
 
 from monopick import EnvConfig
-from monopick.kernel_params import reward_params, step_reward_bound
 from monopick.kernels.layout import WorldLayout
 from monopick.kernels.reward import RewardTerms, compute_reward
+from monopick.sim.kernel_params import reward_params, step_reward_bound
 
 BODIES = 6  # a, b, c, d, e and one unused body per world, to check the world stride
 A, B, C, D, E = range(5)
@@ -152,7 +152,7 @@ def test_with_the_success_bonus_stacking_sooner_returns_more_than_stacking_later
     import torch
 
     from monopick import PickPlaceEnv
-    from monopick.expert import ExpertConfig, ScriptedExpert
+    from monopick.training.expert import ExpertConfig, ScriptedExpert
 
     scenes, length = 3, 120
     cfg = EnvConfig(num_envs=scenes * len(FAMILY), device="cpu", seed=int(rng.integers(10**6)), renderer="none",

@@ -8,7 +8,7 @@ import pytorch_kinematics as pk
 import torch
 import warp as wp
 
-from monopick.scene import ARM_JOINTS, FINGER_JOINTS, build_scene, robot_urdf_path
+from monopick.sim.scene import ARM_JOINTS, FINGER_JOINTS, build_scene, robot_urdf_path
 
 
 def test_urdf_loads_in_both_with_the_standard_names():
@@ -68,7 +68,7 @@ def test_pytorch_kinematics_jacobian_matches_finite_differences_of_newtons_fk(rn
     turn = np.einsum("wjab,wjcb->wjac", rotation[:, 0::2], rotation[:, 1::2])  # R(q + h) R(q - h)^T
     angular = np.stack([turn[..., 2, 1] - turn[..., 1, 2], turn[..., 0, 2] - turn[..., 2, 0],
                         turn[..., 1, 0] - turn[..., 0, 1]], axis=-1) / 2 / (2 * h)  # fmt: skip
-    from monopick.kinematics import GripKinematics
+    from monopick.sim.kinematics import GripKinematics
 
     _, _, jacobian = GripKinematics("cpu").pose_and_jacobian(torch.tensor(arm, dtype=torch.float32))
     reference = np.concatenate([linear, angular], axis=2).transpose(0, 2, 1)  # (worlds, 6 rows, 6 joints)

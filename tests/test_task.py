@@ -7,15 +7,15 @@ import torch
 import warp as wp
 
 from monopick import EnvConfig, PickPlaceEnv
-from monopick.config import parse_env_setting
-from monopick.expert import ScriptedExpert
-from monopick.kernel_params import reward_params
 from monopick.kernels.layout import WorldLayout
 from monopick.kernels.observe import STATE_SLICES
 from monopick.kernels.reward import RewardTerms, compute_reward
 from monopick.rl.config import ConfigError, TrainConfig
 from monopick.rl.learner import Learner
 from monopick.rl.runner import EpisodeStats
+from monopick.sim.config import parse_env_setting
+from monopick.sim.kernel_params import reward_params
+from monopick.training.expert import ScriptedExpert
 
 WHITE, PURPLE, TIP_L, TIP_R, GRIP = range(5)
 BODIES = 6  # one unused body per world checks the world stride

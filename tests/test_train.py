@@ -6,9 +6,9 @@ import pytest
 import torch
 
 from monopick import EnvConfig
-from monopick.config import scene_overrides
 from monopick.policy import trained_env_settings
-from monopick.scene import SceneSpec
+from monopick.sim.config import scene_overrides
+from monopick.sim.scene_spec import SceneSpec
 from monopick.train import _configs, main, parse_args, train
 from monopick.training.checkpoints import load_checkpoint
 from monopick.training.presets import PRESETS

@@ -9,7 +9,7 @@ import torch
 from pxr import Usd, UsdGeom, UsdPhysics
 
 from monopick import EnvConfig, PickPlaceEnv
-from monopick.expert import ScriptedExpert
+from monopick.training.expert import ScriptedExpert
 from monopick.usd import export_scene, import_options, record_rollout
 
 

@@ -7,9 +7,9 @@ import torch
 
 from monopick import EnvConfig, PickPlaceEnv
 from monopick.cli import main as cli
-from monopick.expert import ScriptedExpert
-from monopick.video import EpisodeVideo
-from monopick.viz import mosaic
+from monopick.render.viz import mosaic
+from monopick.sim.video import EpisodeVideo
+from monopick.training.expert import ScriptedExpert
 
 
 def test_frames_show_the_camera_mosaic_beside_the_third_person_grid(tmp_path):

@@ -24,7 +24,7 @@ import torch
 import warp as wp
 
 from ..kernels import soft_raycast as soft
-from ..raycaster import RayCastCamera
+from ..render.raycaster import RayCastCamera
 from .bridge import TapedOp, apply
 from .transforms import transform_mul
 

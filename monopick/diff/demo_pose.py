@@ -13,9 +13,9 @@ import math
 import torch
 import warp as wp
 
-from ..camera import look_at
-from ..config import EnvConfig
-from ..env import PickPlaceEnv
+from ..render.camera import look_at
+from ..sim.config import EnvConfig
+from ..sim.env import PickPlaceEnv
 from .camera import SoftCamera, to_srgb
 from .search import Problem
 from .transforms import quat_mul, yaw_quat

@@ -29,7 +29,7 @@ import numpy as np
 import torch
 import warp as wp
 
-from ..scene import SceneSpec
+from ..sim.scene_spec import SceneSpec
 from .bridge import TapedOp, apply
 
 

@@ -15,9 +15,9 @@ from __future__ import annotations
 import torch
 import warp as wp
 
-from ..config import EnvConfig
-from ..kernel_params import reward_params
 from ..kernels.reward import RewardTerms, reward_of_points
+from ..sim.config import EnvConfig
+from ..sim.kernel_params import reward_params
 from .bridge import TapedOp, apply
 
 TERM_NAMES = ("r_dis", "r_lif", "r_ali", "r_sta")

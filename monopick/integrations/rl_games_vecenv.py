@@ -35,11 +35,11 @@ from rl_games.common import env_configurations, vecenv
 from rl_games.common.algo_observer import AlgoObserver
 from rl_games.common.ivecenv import IVecEnv
 
-from ..buffers import PHASE_FLAGS
-from ..config import EnvConfig, merge_env_settings, parse_env_setting, resolve_device
-from ..env import ACTION_DIM, PickPlaceEnv
 from ..kernels.observe import STATE_DIM
 from ..rl.config import TrainConfig, UpdateConfig
+from ..sim.buffers import PHASE_FLAGS
+from ..sim.config import EnvConfig, merge_env_settings, parse_env_setting, resolve_device
+from ..sim.env import ACTION_DIM, PickPlaceEnv
 from ..training.runlog import CSV_COLUMNS
 
 VECENV = "MONOPICK"

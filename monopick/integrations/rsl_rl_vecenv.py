@@ -33,10 +33,10 @@ import warp as wp
 from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
-from ..buffers import PHASE_FLAGS
-from ..config import EnvConfig, resolve_device
-from ..env import ACTION_DIM, PickPlaceEnv
 from ..rl.config import TrainConfig, UpdateConfig
+from ..sim.buffers import PHASE_FLAGS
+from ..sim.config import EnvConfig, resolve_device
+from ..sim.env import ACTION_DIM, PickPlaceEnv
 
 GROUPS = {
     "state": {"actor": ["state"], "critic": ["state"]},

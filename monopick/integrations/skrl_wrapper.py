@@ -39,11 +39,11 @@ from skrl.envs.wrappers.torch import Wrapper
 from skrl.models.torch import DeterministicMixin, GaussianMixin, Model
 from torch import nn
 
-from ..buffers import PHASE_FLAGS
-from ..config import EnvConfig, resolve_device
-from ..env import ACTION_DIM, PickPlaceEnv
 from ..kernels.observe import STATE_DIM
 from ..rl.config import TrainConfig, UpdateConfig
+from ..sim.buffers import PHASE_FLAGS
+from ..sim.config import EnvConfig, resolve_device
+from ..sim.env import ACTION_DIM, PickPlaceEnv
 
 
 class SkrlWrapper(Wrapper):

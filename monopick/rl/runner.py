@@ -24,7 +24,7 @@ from typing import Any
 
 import torch
 
-from ..buffers import PHASE_FLAGS
+from ..sim.buffers import PHASE_FLAGS
 from .config import ConfigError
 from .learner import Learner
 from .ppo import PPO

@@ -23,9 +23,9 @@ from typing import Any
 
 import torch
 
-from ..config import EnvConfig, scene_overrides
 from ..rl.config import TrainConfig
 from ..rl.learner import Learner
+from ..sim.config import EnvConfig, scene_overrides
 
 CHECKPOINT_FORMAT = "monopick-checkpoint-2"
 POLICY_FORMAT = "monopick-policy-1"

@@ -29,19 +29,19 @@ from typing import Any
 import torch
 from tqdm import tqdm
 
-from ..config import EnvConfig
-from ..env import PickPlaceEnv
-from ..expert import ScriptedExpert
-from ..frames import FrameStack
-from ..plots import plot_run
+from ..render.viz import mosaic, save_png
 from ..rl import distributed
 from ..rl.config import TrainConfig
 from ..rl.dagger import DaggerRunner
 from ..rl.learner import Learner
 from ..rl.runner import Runner
-from ..video import WatchClips
-from ..viz import mosaic, save_png
+from ..sim.config import EnvConfig
+from ..sim.env import PickPlaceEnv
+from ..sim.frames import FrameStack
+from ..sim.video import WatchClips
 from .checkpoints import CHECKPOINT_FORMAT, atomic_save, env_config_dict, init_from_policy, write_policy
+from .expert import ScriptedExpert
+from .plots import plot_run
 from .runlog import MetricLog, row_from_metrics
 
 

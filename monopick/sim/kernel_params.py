@@ -4,11 +4,11 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from .config import EnvConfig
-from .kernels.control import ControlParams, vec6
-from .kernels.episode import EpisodeParams
-from .kernels.reset import ResetParams
-from .kernels.reward import REWARD_KINDS, RewardParams
+from ..kernels.control import ControlParams, vec6
+from ..kernels.episode import EpisodeParams
+from ..kernels.reset import ResetParams
+from ..kernels.reward import RewardParams
+from .config import REWARD_KINDS, EnvConfig
 
 
 def control_params(cfg: EnvConfig, arm_step_limit: Sequence[float]) -> ControlParams:

@@ -21,9 +21,9 @@ from __future__ import annotations
 import torch
 import warp as wp
 
-from .kernels.episode import EpisodeCounters, StepReport
-from .kernels.observe import STATE_DIM
-from .kernels.reward import RewardTerms
+from ..kernels.episode import EpisodeCounters, StepReport
+from ..kernels.observe import STATE_DIM
+from ..kernels.reward import RewardTerms
 
 INFO_KEYS = (
     "held",

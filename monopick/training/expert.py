@@ -27,9 +27,9 @@ from dataclasses import dataclass
 
 import torch
 
-from .env import PickPlaceEnv
-from .kernels.observe import STATE_SLICES
-from .kinematics import quat_to_matrix, rotation_error
+from ..kernels.observe import STATE_SLICES
+from ..sim.env import PickPlaceEnv
+from ..sim.kinematics import quat_to_matrix, rotation_error
 
 
 @dataclass

@@ -1,4 +1,8 @@
-"""Configuration of the pick-and-stack environment."""
+"""Configuration of the pick-and-stack environment, and the names of its choices.
+
+A leaf: it imports the standard library and two plain-data modules only (no warp, torch or newton), so a command
+line, a run file or a test can build and check an :class:`EnvConfig` without loading the simulator. Warp is loaded
+only where a device has to be resolved."""
 
 from __future__ import annotations
 
@@ -6,20 +10,25 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field, fields
 from typing import Any
 
-import warp as wp
-
-from .appearance import PERTURBATIONS
-from .camera import RENDERERS
-from .kernels.reward import REWARD_KINDS as REWARDS
-from .physics import PHYSICS_BACKENDS
-from .scene import SceneSpec
+from ..render.perturbations import PERTURBATIONS
+from .scene_spec import SceneSpec
 
 MAX_IMAGE_SIZE = 1024
+RENDERERS = ("warp", "newton", "none")
+"""Camera back ends by ``EnvConfig.renderer`` (:func:`monopick.render.camera.make_camera`); ``"none"`` builds no
+camera (state policies read no image)."""
+PHYSICS_BACKENDS = ("mujoco-warp", "mujoco-c")
+"""Physics back ends by ``EnvConfig.physics_backend`` (:func:`monopick.sim.physics.make_physics`)."""
+REWARD_KINDS = ("paper", "staged")
+"""Rewards by ``EnvConfig.reward``; ``RewardParams.kind`` is the index here: 0 Algorithm 3
+(:mod:`monopick.kernels.reward`), 1 the staged reward (:mod:`monopick.kernels.staged`)."""
 
 
 def resolve_device(device: str | None) -> str:
     """``device``, or where there is none named, the first GPU if there is one, else the CPU."""
     if device is None:
+        import warp as wp  # here, not at the top: importing the config loads no simulator
+
         return "cuda:0" if wp.get_cuda_device_count() > 0 else "cpu"
     return device
 
@@ -41,7 +50,8 @@ class EnvConfig:
     camera at all, for state policies (``obs`` then has no ``"rgb"``; a step skips the render)."""
     appearance: str = "none"
     """Visual randomisation (``"train"``) or a held-out perturbation of the image, drawn per world at every episode
-    start (:data:`monopick.appearance.PERTURBATIONS`); ``"none"``: the benchmark scene. Needs ``renderer="warp"``."""
+    start (:data:`monopick.render.perturbations.PERTURBATIONS`); ``"none"``: the benchmark scene. Needs
+    ``renderer="warp"``."""
     fov_deg: float = 75.0
     """Horizontal field of view of the camera [deg]."""
     depth: bool = False
@@ -51,7 +61,7 @@ class EnvConfig:
     """Hard shadows in the ``"warp"`` renderer."""
     validate_actions: bool = True
     """Raise on NaN / inf actions (on the CPU before simulating them, on a GPU a few steps later, without a host
-    sync: :mod:`monopick.action_check`). Either way non-finite entries act as 0 (the arm holds still) and are
+    sync: :mod:`monopick.sim.action_check`). Either way non-finite entries act as 0 (the arm holds still) and are
     counted in ``info["nonfinite_actions"]``."""
     episode_length: int = 300
     """Time limit in policy steps (derived from ``episode_seconds`` when ``policy_rate`` is set)."""
@@ -78,7 +88,7 @@ class EnvConfig:
     """``"mujoco-warp"``: Newton's MuJoCo-Warp solver, every world in one batch on the env's device (GPU or CPU);
     ``"mujoco-c"`` (experimental): the same MuJoCo model stepped by MuJoCo's C library, one world at a time on CPU
     threads (CPU only; about 8x faster there: benchmarks/RESULTS.md). Contacts, drives and solver settings are the
-    same, but grasps hold under it only at ``scene.friction`` >= 3 (:class:`monopick.physics.MuJoCoCPhysics`)."""
+    same, but grasps hold under it only at ``scene.friction`` >= 3 (:class:`monopick.sim.physics.MuJoCoCPhysics`)."""
     physics_threads: int = 0
     """CPU threads of the ``"mujoco-c"`` backend; 0: torch's thread count (one per process under ``--gpus N``)."""
     solver_iterations: int = 20
@@ -124,7 +134,7 @@ class EnvConfig:
     """Weights (w_dis, w_lif, w_ali, w_sta) of the reward terms (the authors' constants)."""
     success_bonus: bool = False
     """Also pay, on the step that stacks, twice the most any step can pay (2 x 29.6 with the authors' weights,
-    ``monopick.kernel_params.success_bonus_rate``) per step left before the time limit, that step included. Then,
+    ``monopick.sim.kernel_params.success_bonus_rate``) per step left before the time limit, that step included. Then,
     for any discount in (0, 1], stacking now returns more than any way of going on without stacking and than
     stacking later (proof in :mod:`monopick.kernels.episode`). Needs the paper's reward with weights >= 0 and a
     settled stack (``success_settle_steps`` >= 1; the presets use 3), so a toss through the stack band earns no
@@ -202,8 +212,8 @@ class EnvConfig:
             raise ValueError(
                 f"EnvConfig.reward_alpha and reward_gamma must be > 0, got {self.reward_alpha}, {self.reward_gamma}"
             )
-        if self.reward not in REWARDS:
-            raise ValueError(f"EnvConfig.reward must be one of {REWARDS}, got {self.reward!r}")
+        if self.reward not in REWARD_KINDS:
+            raise ValueError(f"EnvConfig.reward must be one of {REWARD_KINDS}, got {self.reward!r}")
         if not 0.0 <= self.grasped_starts < 1.0:
             raise ValueError(f"EnvConfig.grasped_starts must be in [0, 1), got {self.grasped_starts}")
         if self.success_settle_steps < 0:
@@ -249,6 +259,8 @@ class EnvConfig:
         if device != "cpu" and not device.startswith("cuda"):
             raise ValueError(f"EnvConfig.device must be 'cpu', 'cuda' or 'cuda:K', got {device!r}")
         if device.startswith("cuda"):
+            import warp as wp
+
             count = wp.get_cuda_device_count()
             ordinal = int(device.split(":")[1]) if ":" in device else 0
             if ordinal >= count:

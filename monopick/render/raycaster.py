@@ -11,7 +11,7 @@ import warp as wp
 
 from monopick.kernels import raycast
 from monopick.kernels.look import ViewLook
-from monopick.shape_slots import world_slots
+from monopick.render.shape_slots import world_slots
 
 _MAX_IMAGE_SIDE = 4096
 _DEFAULT_BACKGROUND = (0.62, 0.75, 0.88)
@@ -287,7 +287,7 @@ class RayCastCamera:
                 with ``depth=True``.
             shape_index_out: Model shape index of the visible surface, ``int32`` of shape ``(V, height, width)``,
                 -1 where nothing is hit.
-            look: per-view appearance perturbations (:mod:`monopick.appearance`); ``None``: none.
+            look: per-view appearance perturbations (:mod:`monopick.render.appearance`); ``None``: none.
 
         Raises:
             TypeError: If an argument is not a warp array or has the wrong dtype.

@@ -6,64 +6,20 @@ colour tints, sensor noise, zoom (field of view) and the camera's mount offset.
 each pushes one aspect outside the training ranges, for ``monopick eval --perturb NAME``. Off by default
 (``"none"``): the benchmark scene renders exactly as without this module. Draws are seeded by the env's seed and
 happen on the device, without a host sync; the drawn values, the generator's state and the noise seed are part of
-the env's ``state_dict``, so a resumed run renders what an unbroken one would.
+the env's ``state_dict``, so a resumed run renders what an unbroken one would. The named ranges are
+:data:`monopick.render.perturbations.PERTURBATIONS`.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 import torch
 import warp as wp
 
+from .perturbations import Perturbation, Range
 from .raycaster import RayCastCamera
-
-Range = tuple[float, float]
-
-
-@dataclass(frozen=True)
-class Perturbation:
-    """Uniform ranges of what is drawn per world (``None``: that aspect is left alone). A magnitude range
-    (``tint``, ``mount_*``) is applied with a random sign or direction."""
-
-    light_elevation_deg: Range | None = None
-    """Elevation of the light above the table's plane (azimuth uniform), replacing the camera's light."""
-    light_scale: Range | None = None
-    """Multiplier of the light's radiance (with the camera's direction unless an elevation is drawn too)."""
-    tint: Range | None = None
-    """Relative change of each shape's albedo, per channel."""
-    noise: Range | None = None
-    """Standard deviation of Gaussian noise per sRGB byte."""
-    zoom: Range | None = None
-    """Relative change of the focal length, with a random sign (|1 - zoom|)."""
-    mount_offset_m: Range | None = None
-    """Length of the camera's offset in its own frame, random direction [m]."""
-    mount_angle_deg: Range | None = None
-    """Angle of the camera's rotation about a random axis in its own frame."""
-
-
-PERTURBATIONS: dict[str, Perturbation] = {
-    "train": Perturbation(
-        light_elevation_deg=(30.0, 75.0),
-        light_scale=(0.75, 1.25),
-        tint=(0.0, 0.1),
-        noise=(0.0, 3.0),
-        zoom=(0.0, 0.04),
-        mount_offset_m=(0.0, 0.004),
-        mount_angle_deg=(0.0, 1.0),
-    ),  # fmt: skip
-    "low_sun": Perturbation(light_elevation_deg=(10.0, 22.0)),
-    "dim": Perturbation(light_scale=(0.4, 0.55)),
-    "bright": Perturbation(light_scale=(1.5, 1.8)),
-    "tint": Perturbation(tint=(0.2, 0.3)),
-    "noise": Perturbation(noise=(6.0, 10.0)),
-    "zoom": Perturbation(zoom=(0.08, 0.12)),
-    "mount": Perturbation(mount_offset_m=(0.008, 0.012), mount_angle_deg=(2.0, 3.0)),
-}
-"""``train`` for training (its light elevations include the benchmark scene's 35 deg); every other entry lies
-outside its ranges in the aspect it perturbs (held out)."""
 
 
 class Appearance:

@@ -1,7 +1,7 @@
 """Gymnasium 1.x front ends of :class:`monopick.PickPlaceEnv`; importing this module registers them.
 
     import gymnasium as gym
-    import monopick.gym  # noqa: F401  (registers the ids below)
+    import monopick.integrations.gym  # noqa: F401  (registers the ids below)
 
     envs = gym.make_vec("monopick/PickStack-v0", num_envs=64, device="cuda")   # torch tensors on the GPU
     obs, info = envs.reset(seed=0)
@@ -50,9 +50,9 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from .config import EnvConfig
-from .env import ACTION_DIM, PickPlaceEnv
-from .kernels.observe import STATE_DIM, STATE_SLICES
+from ..kernels.observe import STATE_DIM, STATE_SLICES
+from ..sim.config import EnvConfig
+from ..sim.env import ACTION_DIM, PickPlaceEnv
 
 VARIANTS = {
     "monopick/PickStack-v0": ("rgb", "cpe", "state"),

@@ -15,7 +15,7 @@ Actions: ``actions[:, :3]`` move the grip site by ``action_scale[:3]`` metres pe
 gripper and ``< 0`` closes it. Values outside [-1, 1] are clipped. Damped-least-squares IK on pytorch-kinematics
 Jacobians (:mod:`monopick.kernels.control`) turns the pose change into arm joint position and velocity targets
 (each joint's step capped by its velocity limit), which MuJoCo-Warp's drives follow for ``physics_substeps`` steps.
-NaN / inf actions raise (:mod:`monopick.action_check`: at once on the CPU, a few steps later on a GPU).
+NaN / inf actions raise (:mod:`monopick.sim.action_check`: at once on the CPU, a few steps later on a GPU).
 
 Automatic resets (``EnvConfig.autoreset``, the default): a world whose episode ends (``terminated``: stacked;
 ``truncated``: time limit or blown-up physics) is reset inside :meth:`PickPlaceEnv.step`. For such a world the
@@ -30,7 +30,7 @@ angles, what a real robot computes from its encoders (the paper's CPE, and the J
 the reward, the phase flags and ``obs["state"]`` read Newton's body poses, which also hold the finger tips and the
 cubes. The two agree to micrometres (``tests/test_scene.py``, ``tests/test_env.py``).
 
-The returned tensors are the environment's own buffers (:mod:`monopick.buffers`), rewritten by the next call: clone
+The returned tensors are the environment's own buffers (:mod:`monopick.sim.buffers`), rewritten by the next call: clone
 what you keep.
 """
 
@@ -42,17 +42,18 @@ import newton
 import torch
 import warp as wp
 
+from ..kernels.control import actions_to_targets
+from ..kernels.episode import update_episodes
+from ..kernels.observe import STATE_DIM, gather_observations
+from ..kernels.reset import mask_articulations, place_in_gripper, reset_worlds
+from ..kernels.reward import compute_reward
+from ..render.appearance import Appearance
+from ..render.camera import make_camera
+from ..render.perturbations import PERTURBATIONS
 from .action_check import ActionCheck
-from .appearance import PERTURBATIONS, Appearance
 from .buffers import INFO_KEYS, EnvBuffers
-from .camera import make_camera
 from .config import EnvConfig
 from .kernel_params import control_params, episode_params, reset_params, reward_params
-from .kernels.control import actions_to_targets
-from .kernels.episode import update_episodes
-from .kernels.observe import STATE_DIM, gather_observations
-from .kernels.reset import mask_articulations, place_in_gripper, reset_worlds
-from .kernels.reward import compute_reward
 from .kinematics import GripKinematics
 from .physics import make_physics
 from .scene import build_scene, default_joint_q

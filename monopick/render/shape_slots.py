@@ -1,4 +1,4 @@
-"""Which shapes of a Newton model each world's view of :class:`monopick.raycaster.RayCastCamera` renders: the
+"""Which shapes of a Newton model each world's view of :class:`monopick.render.raycaster.RayCastCamera` renders: the
 visible ones of the world and the global ones, as slots (a flat list of model shape indices, world after world)."""
 
 from __future__ import annotations

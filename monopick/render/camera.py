@@ -1,6 +1,6 @@
 """Cameras for the environment: one interface, two back ends, and the third-person view beside the table.
 
-- ``"warp"`` (default): :class:`monopick.raycaster.RayCastCamera`, our ray caster specialised for this scene.
+- ``"warp"`` (default): :class:`monopick.render.raycaster.RayCastCamera`, our ray caster specialised for this scene.
 - ``"newton"``: Newton's :class:`newton.sensors.SensorCamera`, kept as the reference.
 
 Both write uint8 (N, 3, H, W) images in place into a buffer the caller owns (a torch tensor seen through
@@ -19,12 +19,8 @@ import torch
 import warp as wp
 from newton.sensors import SensorCamera
 
-from .kernels.look import ViewLook
+from ..kernels.look import ViewLook
 from .raycaster import RayCastCamera
-from .scene import SceneSpec
-
-RENDERERS = ("warp", "newton", "none")
-"""Camera back ends by ``EnvConfig.renderer``; ``"none"`` builds no camera (state policies read no image)."""
 
 
 def look_at(eye: Sequence[float], target: Sequence[float]) -> wp.transform:
@@ -71,7 +67,7 @@ class NewtonCamera:
 
 
 class WarpCamera:
-    """Our ray caster (:mod:`monopick.raycaster`) behind the same interface, with optional depth and shadows."""
+    """Our ray caster (:mod:`monopick.render.raycaster`) behind the same interface, with optional depth and shadows."""
 
     def __init__(
         self, model: newton.Model, width: int, height: int, fov_deg: float, depth: bool = False, shadows: bool = False
@@ -83,14 +79,15 @@ class WarpCamera:
         look: ViewLook | None = None,
     ) -> None:  # fmt: skip
         """Render every world's view into ``rgb_out`` (N, 3, H, W) uint8 and, if given, ``depth_out`` (N, H, W);
-        ``look``: per-view perturbations (:mod:`monopick.appearance`)."""
+        ``look``: per-view perturbations (:mod:`monopick.render.appearance`)."""
         self.camera.render(state.body_q, camera_poses, rgb_out, depth_out, look=look)
 
 
 def make_camera(
     name: str, model: newton.Model, width: int, height: int, fov_deg: float, depth: bool = False, shadows: bool = False
 ) -> NewtonCamera | WarpCamera:
-    """The camera back end called ``name`` (one of :data:`RENDERERS`); depth and shadows need ``"warp"``."""
+    """The camera back end called ``name`` (``EnvConfig.renderer``: ``"warp"`` or ``"newton"``); depth and shadows
+    need ``"warp"``."""
     if name == "newton":
         if depth or shadows:
             raise ValueError("the 'newton' renderer here renders colour only, without shadows")
@@ -99,16 +96,17 @@ def make_camera(
         return WarpCamera(model, width, height, fov_deg, depth=depth, shadows=shadows)
     if name == "none":
         raise ValueError("renderer 'none' builds no camera: choose 'warp' or 'newton' to render images")
-    raise ValueError(f"unknown renderer {name!r}; choose one of {RENDERERS}")
+    raise ValueError(f"unknown renderer {name!r}; choose 'warp' or 'newton'")
 
 
 THIRD_PERSON_FOV_DEG = 60.0
 """Horizontal field of view of the third-person view [deg]."""
 
 
-def third_person_pose(spec: SceneSpec) -> wp.transform:
-    """A fixed camera beside the table that sees the arm, the table top and both cubes (the paper's Figures 1, 4)."""
-    tx, ty, _ = spec.table_center
+def third_person_pose(table_center: Sequence[float]) -> wp.transform:
+    """A fixed camera beside the table whose top is centred at ``table_center`` (x, y, z) [m], seeing the arm, the
+    table top and both cubes (the paper's Figures 1, 4)."""
+    tx, ty, _ = table_center
     return look_at((tx + 1.0, ty - 0.2, 0.75), (tx - 0.05, ty - 0.3, 0.2))
 
 
@@ -120,10 +118,12 @@ class ThirdPersonView:
         frames: uint8 (views, 3, size, size) on the model's device, rewritten by every :meth:`render`.
     """
 
-    def __init__(self, model: newton.Model, spec: SceneSpec, views: int, size: int, renderer: str = "warp") -> None:
+    def __init__(
+        self, model: newton.Model, table_center: Sequence[float], views: int, size: int, renderer: str = "warp"
+    ) -> None:
         shadows = renderer == "warp"
         self.camera = make_camera(renderer, model, size, size, THIRD_PERSON_FOV_DEG, shadows=shadows)
-        self.poses = wp.array([third_person_pose(spec)] * views, dtype=wp.transform, device=model.device)
+        self.poses = wp.array([third_person_pose(table_center)] * views, dtype=wp.transform, device=model.device)
         self.frames = torch.zeros(views, 3, size, size, dtype=torch.uint8, device=wp.device_to_torch(model.device))
         self._frames_out = wp.from_torch(self.frames)
 

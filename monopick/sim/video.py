@@ -18,9 +18,9 @@ import numpy as np
 import torch
 from PIL import Image
 
-from .camera import ThirdPersonView
+from ..render.camera import ThirdPersonView
+from ..render.viz import mosaic
 from .env import PickPlaceEnv
-from .viz import mosaic
 
 SUFFIXES = (".mp4", ".gif")
 Policy = Callable[[dict[str, torch.Tensor]], torch.Tensor]
@@ -49,7 +49,7 @@ class EpisodeVideo:
             raise ValueError(f"video needs worlds >= 1, size >= 8 and fps >= 1, got {worlds}, {size}, {fps}")
         self.env, self.fps, self.max_steps = env, fps, steps
         self.stride = max(1, round(1.0 / (env.cfg.policy_dt * fps)))
-        self.third = ThirdPersonView(env.model, env.cfg.scene, min(worlds, env.num_envs), size)
+        self.third = ThirdPersonView(env.model, env.cfg.scene.table_center, min(worlds, env.num_envs), size)
         self.steps = 0
         self.frames = 0
         self._gif: list[Image.Image] = []

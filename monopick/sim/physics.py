@@ -23,11 +23,11 @@ import torch
 import warp as wp
 from newton.solvers import SolverMuJoCo
 
-from .kernels.mujoco_coords import mujoco_to_newton, newton_to_mujoco
+from ..kernels.mujoco_coords import mujoco_to_newton, newton_to_mujoco
+from .config import PHYSICS_BACKENDS
 
 GRASP_FRICTION_C = 3.0
 """Friction at which the scripted expert's grasps hold under MuJoCo C (they slip at the scene's default 1)."""
-PHYSICS_BACKENDS = ("mujoco-warp", "mujoco-c")
 """``EnvConfig.physics_backend`` values: :class:`Physics` and :class:`MuJoCoCPhysics`."""
 
 
@@ -71,7 +71,7 @@ class Physics:
     """``model``'s state and control, advanced by :meth:`step` one policy step at a time.
 
     Args:
-        model: the finalized scene (:func:`monopick.scene.build_scene`).
+        model: the finalized scene (:func:`monopick.sim.scene.build_scene`).
         policy_dt: duration of one policy step [s].
         substeps: solver steps per policy step.
         solver_settings: keyword arguments of :func:`make_solver`.
