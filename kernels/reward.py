@@ -45,7 +45,7 @@ class RewardParams:
     release_distance: float
     """A stack counts once the grip site is this far from the white cube [m] (``EnvConfig.release_distance``)."""
     kind: int
-    """Which reward: 0 Algorithm 3, 1 the staged reward (:mod:`monopick.kernels.staged`); the index of its name in
+    """Which reward: 0 Algorithm 3, 1 the staged reward (:func:`staged_reward`); the index of its name in
     ``monopick.sim.config.REWARD_KINDS``."""
 
 

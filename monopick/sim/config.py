@@ -21,7 +21,7 @@ PHYSICS_BACKENDS = ("mujoco-warp", "mujoco-c")
 """Physics back ends by ``EnvConfig.physics_backend`` (:func:`monopick.sim.physics.make_physics`)."""
 REWARD_KINDS = ("paper", "staged")
 """Rewards by ``EnvConfig.reward``; ``RewardParams.kind`` is the index here: 0 Algorithm 3
-(:mod:`monopick.kernels.reward`), 1 the staged reward (:mod:`monopick.kernels.staged`)."""
+(:mod:`monopick.kernels.reward`), 1 the staged reward (:func:`monopick.kernels.reward.staged_reward`)."""
 
 
 def resolve_device(device: str | None) -> str:
@@ -114,7 +114,8 @@ class EnvConfig:
     reward: str = "paper"
     """``"paper"``: Algorithm 3 (:mod:`monopick.kernels.reward`, the weights and gains below); ``"staged"``:
     reach, then grasp-gated carry to the stack pose, then release and rest, each stage bounded and every step's
-    reward in [-1, 0], so only a stack ends the penalties (:mod:`monopick.kernels.staged`, docs/rewards.md)."""
+    reward in [-1, 0], so only a stack ends the penalties (:func:`monopick.kernels.reward.staged_reward`,
+    docs/rewards.md)."""
     grasped_starts: float = 0.0
     """Share of episodes that begin with the white cube already closed in the gripper at the arm's start pose (set
     from the state, not by running the expert); ``info["start_grasped"]`` marks them. In [0, 1)."""
