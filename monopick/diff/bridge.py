@@ -22,7 +22,7 @@ from typing import Any
 import torch
 import warp as wp
 
-from ..warp_stream import on_torch_stream
+from ..sim.warp_stream import on_torch_stream
 
 
 class TapedOp:

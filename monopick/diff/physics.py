@@ -29,8 +29,8 @@ import numpy as np
 import torch
 import warp as wp
 
-from ..scene import SceneSpec
-from ..warp_stream import on_torch_stream
+from ..sim.scene_spec import SceneSpec
+from ..sim.warp_stream import on_torch_stream
 from .bridge import TapedOp, apply
 
 

@@ -1,0 +1,133 @@
+"""Visual randomisation and held-out perturbations of the eye-in-hand image, drawn per world at every episode start
+and applied inside the ray caster's kernels (:mod:`monopick.kernels.look`): light direction and strength, shape
+colour tints, sensor noise, zoom (field of view) and the camera's mount offset.
+
+``EnvConfig(appearance="train")`` randomises all of them mildly, for training. The other names are held out:
+each pushes one aspect outside the training ranges, for ``monopick eval --perturb NAME``. Off by default
+(``"none"``): the benchmark scene renders exactly as without this module. Draws are seeded by the env's seed and
+happen on the device, without a host sync; the drawn values, the generator's state and the noise seed are part of
+the env's ``state_dict``, so a resumed run renders what an unbroken one would. The named ranges are
+:data:`monopick.render.perturbations.PERTURBATIONS`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+import warp as wp
+
+from .perturbations import Perturbation, Range
+from .raycaster import RayCastCamera
+
+
+class Appearance:
+    """The per-world perturbation arrays of ``spec`` for ``camera``'s views, and their draws.
+
+    Args:
+        camera: the env's ray caster (its slots get the tints).
+        spec: what to draw.
+        num_envs: N.
+        seed: seeds every draw.
+        device: the env's torch device.
+    """
+
+    def __init__(
+        self, camera: RayCastCamera, spec: Perturbation, num_envs: int, seed: int, device: torch.device
+    ) -> None:
+        self.spec, self.n, self.device = spec, num_envs, device
+        self.generator = torch.Generator(device=device)
+        self.reseed(seed)
+        self.look = camera.plain_look()
+        self.base_to_light = torch.tensor(tuple(camera.to_light), device=device)
+        slot_world = np.repeat(np.arange(camera.world_count), np.diff(camera.world_slot_start))
+        self.slot_world = torch.as_tensor(slot_world, device=device)
+        self.tensors: dict[str, torch.Tensor] = {}
+        light = spec.light_elevation_deg or spec.light_scale
+        mount = spec.mount_offset_m or spec.mount_angle_deg
+        # ViewLook field -> (shape, drawn?): an aspect the spec leaves alone keeps its empty array (off)
+        fields = {
+            "to_light": ((num_envs, 3), light), "light_scale": ((num_envs,), light), "zoom": ((num_envs,), spec.zoom),
+            "mount": ((num_envs, 7), mount), "slot_tint": ((len(slot_world), 3), spec.tint),
+            "noise": ((num_envs,), spec.noise),
+        }  # fmt: skip
+        dtypes = {"to_light": wp.vec3, "mount": wp.transform, "slot_tint": wp.vec3}
+        for name, (shape, drawn) in fields.items():
+            if drawn is not None:
+                self.tensors[name] = torch.zeros(shape, device=device)
+                setattr(self.look, name, wp.from_torch(self.tensors[name], dtype=dtypes.get(name, wp.float32)))
+        self.draw(torch.ones(num_envs, dtype=torch.bool, device=device))
+
+    def _uniform(self, bounds: Range, *shape: int) -> torch.Tensor:
+        lo, hi = bounds
+        return lo + (hi - lo) * torch.rand(*shape, generator=self.generator, device=self.device)
+
+    def _sign(self, *shape: int) -> torch.Tensor:
+        return torch.randint(0, 2, shape, generator=self.generator, device=self.device) * 2.0 - 1.0
+
+    def _direction(self, n: int) -> torch.Tensor:
+        v = torch.randn(n, 3, generator=self.generator, device=self.device)
+        return v / v.norm(dim=1, keepdim=True).clamp_min(1e-9)
+
+    def draw(self, worlds: torch.Tensor) -> None:
+        """Draw new values for the worlds in ``worlds`` bool (N,) (the others keep theirs)."""
+        s, n, t = self.spec, self.n, self.tensors
+        new: dict[str, torch.Tensor] = {}
+        if "to_light" in t:
+            if s.light_elevation_deg is not None:
+                elevation = torch.deg2rad(self._uniform(s.light_elevation_deg, n))
+                azimuth = 2.0 * math.pi * torch.rand(n, generator=self.generator, device=self.device)
+                new["to_light"] = torch.stack((elevation.cos() * azimuth.cos(), elevation.cos() * azimuth.sin(),
+                                               elevation.sin()), dim=1)  # fmt: skip
+            else:
+                new["to_light"] = self.base_to_light.expand(n, 3)
+            scale = self._uniform(s.light_scale, n) if s.light_scale is not None else torch.ones(n, device=self.device)
+            new["light_scale"] = scale
+        if "zoom" in t:
+            new["zoom"] = 1.0 + self._sign(n) * self._uniform(s.zoom, n)
+        if "mount" in t:
+            offset = self._direction(n) * self._uniform(s.mount_offset_m or (0.0, 0.0), n)[:, None]
+            half = 0.5 * torch.deg2rad(self._uniform(s.mount_angle_deg or (0.0, 0.0), n))
+            quat = torch.cat((self._direction(n) * half.sin()[:, None], half.cos()[:, None]), dim=1)
+            new["mount"] = torch.cat((offset, quat), dim=1)
+        if "noise" in t:
+            new["noise"] = self._uniform(s.noise, n)
+        for name, value in new.items():
+            t[name].copy_(torch.where(worlds[:, None] if t[name].ndim == 2 else worlds, value.to(self.device), t[name]))
+        if "slot_tint" in t:
+            slots = len(self.slot_world)
+            tint = 1.0 + self._sign(slots, 3) * self._uniform(s.tint, slots, 3)
+            t["slot_tint"].copy_(torch.where(worlds[self.slot_world][:, None], tint, t["slot_tint"]))
+
+    def next_frame(self) -> None:
+        """New sensor noise for the next render."""
+        self.look.seed = (self.look.seed + 1) % (1 << 30)
+
+    def reseed(self, seed: int) -> None:
+        """Draw from ``seed``'s stream from now on: the next draw is a new object's first, built with ``seed``."""
+        self.generator.manual_seed(int(seed) * 7 + 3)
+
+    def state_dict(self) -> dict[str, torch.Tensor]:
+        """CPU copies of everything later draws and renders depend on: each world's drawn values (``values.*``, the
+        shapes of :attr:`tensors`), the generator's state (``generator``, uint8) and the sensor noise's seed
+        (``noise_seed``, int64 scalar)."""
+        state = {f"values.{name}": tensor.cpu().clone() for name, tensor in self.tensors.items()}
+        state["generator"] = self.generator.get_state()
+        state["noise_seed"] = torch.tensor(int(self.look.seed), dtype=torch.int64)
+        return state
+
+    def load_state_dict(self, state: dict[str, torch.Tensor]) -> None:
+        """Restore :meth:`state_dict` output of an object with the same spec and world count."""
+        missing = sorted(set(self.state_dict()) - set(state))
+        if missing:
+            raise ValueError(f"appearance state lacks {missing}: was it saved with another appearance?")
+        for name, tensor in self.tensors.items():
+            saved = torch.as_tensor(state[f"values.{name}"])
+            if saved.shape != tensor.shape:
+                raise ValueError(
+                    f"appearance state {name} has shape {tuple(saved.shape)}, this env {tuple(tensor.shape)}"
+                )
+            tensor.copy_(saved)
+        self.generator.set_state(torch.as_tensor(state["generator"]).cpu())
+        self.look.seed = int(state["noise_seed"])
