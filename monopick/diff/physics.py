@@ -30,7 +30,6 @@ import torch
 import warp as wp
 
 from ..sim.scene_spec import SceneSpec
-from ..sim.warp_stream import on_torch_stream
 from .bridge import TapedOp, apply
 
 
@@ -255,6 +254,6 @@ class CubePhysics:
         if not bool((mass > 0).all()):
             raise ValueError("mass must be positive")
         inputs = {name: tensor.to(torch.float32).contiguous() for name, tensor in given.items()}
-        with on_torch_stream(self.device):
+        with wp.ScopedDevice(self.device):
             (poses,) = apply(_Rollout(self, steps, record_every), **inputs)
         return poses

@@ -3,8 +3,9 @@
 Torch queues its work on its *current* stream (the default one, or the one a ``torch.cuda.stream(s)`` block makes
 current); Warp on its own, its device's stream. The two agree only while both are the legacy default stream: inside
 a torch stream block, a kernel could read an action tensor torch has not finished writing. Every Warp launch of the
-env and of the gradient bridge runs inside :func:`on_torch_stream`, so it is queued behind torch's work on that
-stream and torch's next op behind it, with no synchronisation."""
+env and of the gradient bridge (which the differentiable rollout and soft camera go through) runs inside
+:func:`on_torch_stream`, so it is queued behind torch's work on that stream and torch's next op behind it, with no
+synchronisation."""
 
 from __future__ import annotations
 
