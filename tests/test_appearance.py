@@ -63,16 +63,17 @@ def test_zoom_equals_a_camera_of_the_narrower_field_of_view(scene, rng):
 def test_a_mount_offset_equals_moving_the_camera_poses(scene, rng):
     model, body_q, poses = scene
     camera = RayCastCamera(model, SIZE, SIZE, 75.0)
-    axis = rng.normal(size=3)
-    axis /= (axis**2).sum() ** 0.5
-    angle = math.radians(rng.uniform(2.0, 5.0))
+    # A turn about the optical axis moves few pixels of a 48-px image; one about an axis across it shifts the view.
+    across = rng.uniform(0.0, 2.0 * math.pi)
+    axis = (math.cos(across), math.sin(across), 0.0)
+    angle = math.radians(rng.uniform(3.0, 5.0))
     offset = wp.transform(wp.vec3(*rng.uniform(-0.02, 0.02, size=3)), wp.quat_from_axis_angle(wp.vec3(*axis), angle))
     look = camera.plain_look()
     look.mount = wp.array([offset] * N, dtype=wp.transform)
     moved = wp.array([wp.transform_multiply(wp.transform(*p), offset) for p in poses.numpy()], dtype=wp.transform)
     got = render(camera, body_q, poses, look)
     assert off_fraction(got, render(camera, body_q, moved)) < 0.005
-    assert off_fraction(got, render(camera, body_q, poses)) > 0.02
+    assert off_fraction(got, render(camera, body_q, poses)) > 0.01  # 0.028 the least over 90 fresh draws
 
 
 def test_noise_has_the_asked_spread_and_follows_its_seed(scene, rng):
