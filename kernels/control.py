@@ -7,7 +7,8 @@ action ``a`` (7 numbers, clipped to [-1, 1]):
 - arm step ``dq = J^T (J J^T + damping^2 I)^-1 x``, each joint's step clipped to ``step_limit`` (its velocity limit
   times the policy period);
 - position targets ``q + dq`` and velocity targets ``dq / policy_dt`` for the arm's drives;
-- both fingers open to ``finger_open`` when ``a[6] >= 0``, else (NaN included) close to 0.
+- the fingers: ``gripper_position`` 0 (binary, the paper's) opens both to ``finger_open`` when ``a[6] >= 0``, else
+  (NaN included) closes them to 0; 1 (position) sets each to ``finger_open * (clip(a[6]) + 1) / 2`` (NaN: 0).
 
 The 6 x 6 system is solved by Cholesky in registers: a batched LAPACK call costs more than the whole solve here.
 """
@@ -59,6 +60,8 @@ class ControlParams:
     damping: float
     policy_dt: float
     finger_open: float
+    gripper_position: int
+    """0: the binary gripper of the paper; 1: the finger target follows the action (``EnvConfig.gripper``)."""
 
 
 @wp.kernel
@@ -99,8 +102,12 @@ def actions_to_targets(
         joint_target_qd_out[dof0 + layout.arm_first + j] = dq / params.policy_dt
     if not finite:
         nonfinite_inout[world] = nonfinite_inout[world] + 1
+    grip = actions_in[world, 6]
     opening = float(0.0)
-    if actions_in[world, 6] >= 0.0:
+    if params.gripper_position == 1:
+        if wp.isfinite(grip):
+            opening = params.finger_open * 0.5 * (wp.clamp(grip, -1.0, 1.0) + 1.0)
+    elif grip >= 0.0:
         opening = params.finger_open
     joint_target_q_out[coord0 + layout.finger_left] = opening
     joint_target_q_out[coord0 + layout.finger_right] = opening

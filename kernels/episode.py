@@ -80,7 +80,9 @@ class EpisodeCounters:
     physics_resets: wp.array(dtype=wp.int32)
     """Episodes of this world ended by blown-up physics, over the env's life."""
     start_grasped: wp.array(dtype=wp.bool)
-    """The current episode began with the white cube in the gripper."""
+    """The current episode began with the white cube in the gripper (a grasped or a stack start)."""
+    start_stacked: wp.array(dtype=wp.bool)
+    """... and at the stack pose (a stack start)."""
     settled_steps: wp.array(dtype=wp.int32)
     """Steps in a row the stack has held (with ``settle_steps``)."""
 
@@ -102,6 +104,7 @@ class StepReport:
     lifted_aligned: wp.array(dtype=wp.bool)
     stacked: wp.array(dtype=wp.bool)
     start_grasped: wp.array(dtype=wp.bool)
+    start_stacked: wp.array(dtype=wp.bool)
     final_state: wp.array2d(dtype=float)
     """(N, STATE_DIM) privileged state after this step's physics, before any reset."""
 
@@ -195,4 +198,5 @@ def update_episodes(
     r.lifted_aligned[world] = lifted_aligned
     r.stacked[world] = stacked
     r.start_grasped[world] = c.start_grasped[world]
+    r.start_stacked[world] = c.start_stacked[world]
     write_state(world, body_q_in, joint_q_in, layout, grasping_in[world], r.final_state)

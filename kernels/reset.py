@@ -6,7 +6,9 @@ to the purple cube is at least ``min_separation`` (a bounded loop; the last draw
 the line between the cubes if every draw failed). The arm returns to its default pose plus optional uniform noise.
 A share ``grasped_starts`` of the episodes begins with the white cube in the closed gripper: the reset kernel
 closes the fingers to the cube's side and :func:`place_in_gripper`, after forward kinematics, puts the cube between
-them.
+them. A share ``stack_starts`` begins at the stack pose: the arm at one of the precomputed angles
+``stack_arm_q_in`` (:mod:`monopick.sim.stack_starts`), the fingers anywhere from the cube's side to fully open, and
+:func:`place_in_gripper` puts the white cube in the hand and the purple one under it, on the table.
 
 Randomness: every (world, episode) pair gets its own Philox stream, ``wp.rand_init(seed, world + N * episode)``, so
 a run is reproducible from its seed whatever order the worlds finish in.
@@ -30,8 +32,10 @@ class ResetParams:
     min_separation: float
     white_size: float
     purple_size: float
+    finger_open: float
     joint_noise: float
     grasped_starts: float
+    stack_starts: float
     seed: int
 
 
@@ -51,6 +55,7 @@ def place_cube(coord: int, x: float, y: float, z: float, yaw: float, joint_q_out
 def reset_worlds(
     done_in: wp.array(dtype=wp.bool),
     default_robot_q_in: wp.array(dtype=float),
+    stack_arm_q_in: wp.array2d(dtype=float),
     params: ResetParams,
     layout: WorldLayout,
     counters_inout: EpisodeCounters,
@@ -125,16 +130,32 @@ def reset_worlds(
         joint_q_out,
     )
     start_grasped = False
-    if params.grasped_starts > 0.0:  # drawn last: the draws above are those of a run without grasped starts
-        start_grasped = wp.randf(rng) < params.grasped_starts
-    if start_grasped:
+    start_stacked = False
+    if params.grasped_starts + params.stack_starts > 0.0:  # drawn last: the draws above are a plain run's
+        start = wp.randf(rng)
+        start_grasped = start < params.grasped_starts
+        start_stacked = not start_grasped and start < params.grasped_starts + params.stack_starts
+    if start_stacked:
+        pose = wp.randi(rng) % stack_arm_q_in.shape[0]
+        if pose < 0:
+            pose += stack_arm_q_in.shape[0]
+        for j in range(ARM_DOFS):
+            joint_q_out[coord0 + layout.arm_first + j] = stack_arm_q_in[pose, j]
+            joint_target_q_out[coord0 + layout.arm_first + j] = stack_arm_q_in[pose, j]
+    if start_grasped or start_stacked:
+        opening = 0.5 * params.white_size  # closed on the cube's side, the drive squeezing
+        target = float(0.0)
+        if start_stacked:  # anywhere from there to fully open, the drive holding it
+            opening = wp.randf(rng, 0.5 * params.white_size, params.finger_open)
+            target = opening
         for finger in range(2):
             coord = coord0 + layout.finger_left
             if finger == 1:
                 coord = coord0 + layout.finger_right
-            joint_q_out[coord] = 0.5 * params.white_size
-            joint_target_q_out[coord] = 0.0
-    c.start_grasped[world] = start_grasped
+            joint_q_out[coord] = opening
+            joint_target_q_out[coord] = target
+    c.start_grasped[world] = start_grasped or start_stacked
+    c.start_stacked[world] = start_stacked
     c.settled_steps[world] = 0
 
     c.steps[world] = 0
@@ -153,8 +174,9 @@ def place_in_gripper(
     body_q_out: wp.array(dtype=wp.transform),
     body_qd_out: wp.array(dtype=wp.spatial_vector),
 ):
-    """For the worlds just reset with a grasped start: the white cube's free joint and body at the grip site's pose
-    (its faces square to the fingers), at rest. Runs after forward kinematics has placed the hand."""
+    """For the worlds just reset with a grasped or a stack start: the white cube's free joint and body at the grip
+    site's pose (its faces square to the fingers), at rest; for a stack start the purple cube moved under it, on the
+    table (its yaw as drawn). Runs after forward kinematics has placed the hand."""
     world = wp.tid()
     if not (done_in[world] and counters_in.start_grasped[world]):
         return
@@ -169,6 +191,15 @@ def place_in_gripper(
         joint_q_out[coord + 3 + i] = q[i]
     body_q_out[base + layout.white_body] = grip
     body_qd_out[base + layout.white_body] = wp.spatial_vector()
+    if counters_in.start_stacked[world]:
+        coord = world * layout.coords_per_world + layout.purple_coord
+        joint_q_out[coord + 0] = p[0]
+        joint_q_out[coord + 1] = p[1]
+        purple = body_q_out[base + layout.purple_body]
+        at = wp.transform_get_translation(purple)
+        body_q_out[base + layout.purple_body] = wp.transform(
+            wp.vec3(p[0], p[1], at[2]), wp.transform_get_rotation(purple)
+        )
 
 
 @wp.kernel

@@ -1,6 +1,7 @@
 """The control kernel equals float64 damped least squares on random Jacobians and actions."""
 
 import numpy as np
+import pytest
 import warp as wp
 
 from monopick import EnvConfig
@@ -9,8 +10,9 @@ from monopick.sim.kernel_params import control_params
 from monopick.sim.scene import build_scene
 
 
-def test_dls_targets_match_float64_reference(rng):
-    cfg = EnvConfig(ik_damping=0.02 + 0.1 * rng.random())
+@pytest.mark.parametrize("gripper", ["binary", "position"])
+def test_dls_targets_match_float64_reference(rng, gripper):
+    cfg = EnvConfig(ik_damping=0.02 + 0.1 * rng.random(), gripper=gripper)
     _, index = build_scene(1, cfg.scene, device="cpu")
     n = 256
     step_limit = rng.uniform(0.01, 0.05, size=6)
@@ -19,6 +21,9 @@ def test_dls_targets_match_float64_reference(rng):
     actions = rng.uniform(-1.3, 1.3, size=(n, 7))  # some outside [-1, 1]: the kernel clips
     bad = rng.random(n) < 0.1
     actions[bad, rng.integers(0, 6, size=bad.sum())] = np.nan  # an entry acts as 0, and the step is counted
+    bad_grip = rng.random(n) < 0.05
+    actions[bad_grip, 6] = np.nan  # the fingers close, and the step is counted
+    bad |= bad_grip
     counts = wp.full(n, 3, dtype=wp.int32, device="cpu")
     joint_q = rng.normal(size=n * index.coords_per_world)
     target_q = wp.full(n * index.coords_per_world, np.nan, dtype=float, device="cpu")  # poison
@@ -55,9 +60,14 @@ def test_dls_targets_match_float64_reference(rng):
     bound = 1e-6 + 20 * np.finfo(np.float32).eps * condition * np.linalg.norm(dq, axis=1)
     assert (world_error <= bound).all(), (world_error / bound).max()
     np.testing.assert_allclose(got_qd[:, :6] * cfg.policy_dt, got_dq, atol=1e-5)
-    opening = np.where(actions[:, 6] >= 0, cfg.scene.finger_open, 0.0)
-    np.testing.assert_allclose(got_q[:, 6], opening)
-    np.testing.assert_allclose(got_q[:, 7], opening)
+    grip = actions[:, 6].astype(np.float32).astype(np.float64)
+    if gripper == "binary":
+        opening = np.where(grip >= 0, cfg.scene.finger_open, 0.0)
+    else:
+        opening = np.nan_to_num(cfg.scene.finger_open * (np.clip(grip, -1, 1) + 1) / 2)
+        assert ((opening > 1e-4) & (opening < cfg.scene.finger_open - 1e-4)).any()  # partial openings seen
+    np.testing.assert_allclose(got_q[:, 6], opening, atol=1e-7)
+    np.testing.assert_allclose(got_q[:, 7], opening, atol=1e-7)
     assert (np.abs(dq) >= step_limit - 1e-9).any() and (np.abs(dq) < step_limit).any()  # both regimes seen
     np.testing.assert_array_equal(counts.numpy(), np.where(bad, 4, 3))
     # other coordinates are not written

@@ -15,6 +15,7 @@ from monopick.rl.learner import Learner
 from monopick.rl.losses import gaussian_log_prob
 from monopick.rl.ppo import METRIC_NAMES, PPO
 from monopick.rl.runner import EpisodeStats, Runner, collect_rollout
+from monopick.sim.buffers import PHASE_FLAGS
 
 
 def config(**flat) -> TrainConfig:
@@ -454,3 +455,29 @@ def test_runner_with_expert_starts_drives_weights_and_counts_only_unaided_episod
     stats.update(torch.tensor([1.0, 5.0]), done, torch.tensor([False, False]), None, torch.tensor([True, False]))
     out = stats.pop()
     assert out["episodes"] == 1 and out["episode_return"] == 1.0 and out["reward_mean"] == 1.0
+
+
+def test_episode_stats_keep_each_start_kind_apart_from_the_tasks_episodes(rng) -> None:
+    """Random episode ends, flags and start kinds over a few steps: the task's rates count only the episodes that
+    began at the task's resets, each start kind's rates only its own (a stack start is also ``start_grasped``)."""
+    n, steps = 64, 6
+    stats = EpisodeStats(n)
+    totals = {kind: np.zeros(4) for kind in ("task", "grasped_start", "stack_start")}
+    for _ in range(steps):
+        ended = rng.random(n) < 0.4
+        stacked_start = rng.random(n) < 0.3
+        grasped_start = stacked_start | (rng.random(n) < 0.3)
+        flags = {k: rng.random(n) < p for k, p in zip(PHASE_FLAGS, (0.7, 0.5, 0.3), strict=True)}
+        info = {k: torch.tensor(v) for k, v in flags.items()}
+        info.update(start_grasped=torch.tensor(grasped_start), start_stacked=torch.tensor(stacked_start))
+        stats.update(torch.zeros(n), torch.tensor(ended), torch.zeros(n, dtype=torch.bool), info)
+        kinds = {"task": ~grasped_start, "grasped_start": grasped_start & ~stacked_start, "stack_start": stacked_start}
+        for kind, began in kinds.items():
+            finished = ended & began
+            totals[kind] += [finished.sum(), *(float((flags[k] & finished).sum()) for k in PHASE_FLAGS)]
+    out = stats.pop()
+    assert out["episodes"] == totals["task"][0]
+    for i, flag in enumerate(PHASE_FLAGS, start=1):
+        assert out[f"{flag}_rate"] == pytest.approx(totals["task"][i] / totals["task"][0])
+        for kind in ("grasped_start", "stack_start"):
+            assert out[f"{kind}_{flag}_rate"] == pytest.approx(totals[kind][i] / totals[kind][0])

@@ -19,6 +19,7 @@ def poisoned_counters(n: int) -> EpisodeCounters:
     counters.episode_count = wp.zeros(n, dtype=wp.int32, device="cpu")
     counters.physics_resets = wp.full(n, 5, dtype=wp.int32, device="cpu")
     counters.start_grasped = wp.full(n, True, dtype=wp.bool, device="cpu")
+    counters.start_stacked = wp.full(n, True, dtype=wp.bool, device="cpu")
     counters.settled_steps = wp.full(n, 9, dtype=wp.int32, device="cpu")
     return counters
 
@@ -39,7 +40,7 @@ def run_resets(n, seed, rounds, cfg, index, done=None):
         wp.launch(
             reset_worlds,
             dim=n,
-            inputs=[done, default_q, params, index.layout()],
+            inputs=[done, default_q, wp.zeros((1, 6), dtype=float, device="cpu"), params, index.layout()],
             outputs=[counters, first, q, qd, target, target_qd],
             device="cpu",
         )
@@ -52,6 +53,7 @@ def run_resets(n, seed, rounds, cfg, index, done=None):
         assert (getattr(counters, name).numpy() == ~reset).all(), name
     assert (counters.physics_resets.numpy() == 5).all()  # a life-long count: resets leave it
     assert (counters.start_grasped.numpy() == ~reset).all()  # no grasped starts in these configs
+    assert (counters.start_stacked.numpy() == ~reset).all()
     assert (counters.settled_steps.numpy() == np.where(reset, 0, 9)).all()
     robot = list(index.arm_dofs + index.finger_dofs)
     q_now, target_now = (a.numpy().reshape(n, index.coords_per_world) for a in (q, target))

@@ -202,6 +202,50 @@ def test_grasped_starts_hold_the_cube_in_the_closed_gripper_and_leave_the_other_
     assert torch.all(info["grasping"][started]) and torch.equal(info["start_grasped"], started)
 
 
+@pytest.mark.parametrize("gripper", ["binary", "position"])
+def test_stack_starts_put_the_cube_in_the_hand_over_the_purple_one_and_opening_then_rising_stacks(rng, gripper):
+    seed = int(rng.integers(1000))
+    settings = dict(num_envs=16, device="cpu", seed=seed, renderer="none", grasped_starts=0.25, gripper=gripper)
+    plain = PickPlaceEnv(EnvConfig(**settings))
+    env = PickPlaceEnv(EnvConfig(**settings, stack_starts=0.5))
+    obs_plain, obs = plain.reset(), env.reset()
+    stacked = env.buffers.counters["start_stacked"].clone()
+    grasped = env.buffers.counters["start_grasped"].clone()
+    assert 3 <= int(stacked.sum()) <= 13 and torch.all(grasped[stacked]) and int((grasped & ~stacked).sum()) >= 1
+    assert torch.equal(grasped & ~stacked, plain.buffers.counters["start_grasped"])  # the same draw decides
+    s, spec = obs["state"], env.cfg.scene
+    untouched = ~stacked
+    torch.testing.assert_close(s[untouched], obs_plain["state"][untouched], rtol=0, atol=0)
+    torch.testing.assert_close(s[stacked, 0:3], s[stacked, 14:17], rtol=0, atol=1e-6)  # cube centre at the grip
+    torch.testing.assert_close(s[stacked, 0:2], s[stacked, 7:9], rtol=0, atol=1e-6)  # over the purple cube
+    gap = s[stacked, 2] - s[stacked, 9] - 0.5 * (spec.white_size + spec.purple_size)
+    torch.testing.assert_close(gap, torch.full_like(gap, 0.003), rtol=0, atol=2e-4)  # IK to 0.2 mm
+    torch.testing.assert_close(s[stacked, 9], obs_plain["state"][stacked, 9], rtol=0, atol=0)  # purple on the table
+    torch.testing.assert_close(s[stacked, 10:14], obs_plain["state"][stacked, 10:14], rtol=0, atol=0)  # its yaw
+    fingers = s[stacked, 21:23]
+    assert torch.all(fingers >= 0.5 * spec.white_size - 1e-6) and torch.all(fingers <= spec.finger_open + 1e-6)
+    assert fingers.std() > 1e-3
+    before = wp.to_torch(env.state.body_q).clone()
+    env.forward()  # the free joints and the body poses written by the reset agree with forward kinematics
+    torch.testing.assert_close(wp.to_torch(env.state.body_q), before, rtol=0, atol=1e-6)
+    # let go, then rise: the scripted end of the task stacks every stack start; shut, the hand stacks none
+    release = torch.zeros(16, 7)
+    release[:, 6] = 1.0
+    shut = torch.zeros(16, 7)
+    shut[:, 6] = -1.0
+    hold = PickPlaceEnv(EnvConfig(**settings, stack_starts=0.5))
+    hold.reset()
+    ended = torch.zeros(16, dtype=torch.bool)
+    for step in range(12):
+        release[:, 2] = 1.0 if step >= 3 else 0.0
+        _, _, terminated, truncated, info = env.step(release)
+        ended |= (terminated | truncated) & info["stacked"] & info["start_stacked"]
+        _, _, _, _, held_info = hold.step(shut)
+        assert not held_info["stacked"][stacked].any()
+    assert torch.equal(ended, stacked)
+    assert torch.all(held_info["grasping"][stacked])
+
+
 def test_a_settled_stack_ends_at_least_three_steps_after_the_one_step_test():
     """Same scenes and expert: a world stacks on the same step under both, and with 4 settle steps its episode
     ends only once the stack has held for 4 steps in a row."""

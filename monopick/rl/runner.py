@@ -49,13 +49,19 @@ class EpisodeStats:
             name: torch.zeros((), dtype=torch.float64, device=self.device) for name in self.FLAGS + self.TERMS
         }
         self._faults: dict[str, torch.Tensor] = {}
-        # episodes that began grasped (EnvConfig.grasped_starts): how many ended, and their flags
-        self._grasped_starts = torch.zeros(1 + len(self.FLAGS), dtype=torch.float64, device=self.device)
+        # episodes of each start kind (EnvConfig.grasped_starts, stack_starts): how many ended, and their flags
+        self._starts = {
+            kind: torch.zeros(1 + len(self.FLAGS), dtype=torch.float64, device=self.device) for kind in self.STARTS
+        }
 
     FLAGS = PHASE_FLAGS
     """Per-episode phase flags of ``info`` averaged over finished episodes (``*_rate``)."""
     TERMS = ("r_dis", "r_lif", "r_ali", "r_sta")
     """Per-step reward terms of ``info`` averaged over steps."""
+    STARTS = ("grasped_start", "stack_start")
+    """Curriculum starts, whose episodes are kept out of the task's means and counted apart: ``grasped_start`` the
+    cube closed in the gripper at the start pose (``EnvConfig.grasped_starts``), ``stack_start`` at the stack pose
+    (``EnvConfig.stack_starts``)."""
     FAULTS = ("physics_resets", "nonfinite_actions", "solver_overflow")
     """Faults ``info`` counts over each world's life: the totals over the worlds (for ``solver_overflow``, the
     worlds with any overflow bit), as of the last step seen."""
@@ -71,17 +77,20 @@ class EpisodeStats:
         """Account one step: reward float (N,), terminated / truncated bool (N,); ``info`` entries named in
         :attr:`FLAGS` / :attr:`TERMS`, where present, feed the rates and term means. ``counted`` bool (N,): only
         these envs' steps and finished episodes enter the means (all when omitted). Episodes that began with the
-        cube in the gripper (``info["start_grasped"]``) never enter them: their rates are kept apart
-        (``grasped_start_*`` in :meth:`pop`), over the ``counted`` ones alone too (an expert start that began
-        grasped is the expert's episode, not PPO's)."""
+        cube in the gripper (``info["start_grasped"]``, a stack start too) never enter them: their rates are kept
+        apart by :attr:`STARTS` (``grasped_start_*``, ``stack_start_*`` in :meth:`pop`), over the ``counted`` ones
+        alone too (an expert start that began grasped is the expert's episode, not PPO's)."""
         ended = terminated | truncated
         if info is not None and "start_grasped" in info:
             began_grasped = info["start_grasped"]
-            finished = ended & began_grasped if counted is None else ended & began_grasped & counted
-            finished = finished.to(torch.float64)
-            flags = [(info[k].to(torch.float64) * finished).sum() for k in self.FLAGS if k in info]
-            if len(flags) == len(self.FLAGS):
-                self._grasped_starts += torch.stack([finished.sum(), *flags])
+            began_stacked = info.get("start_stacked", torch.zeros_like(began_grasped))
+            kinds = {"grasped_start": began_grasped & ~began_stacked, "stack_start": began_stacked}
+            for kind, began in kinds.items():
+                finished = ended & began if counted is None else ended & began & counted
+                finished = finished.to(torch.float64)
+                flags = [(info[k].to(torch.float64) * finished).sum() for k in self.FLAGS if k in info]
+                if len(flags) == len(self.FLAGS):
+                    self._starts[kind] += torch.stack([finished.sum(), *flags])
             counted = ~began_grasped if counted is None else counted & ~began_grasped
         if counted is not None:
             terminated, truncated = terminated & counted, truncated & counted
@@ -127,12 +136,13 @@ class EpisodeStats:
         Keys: episodes, episode_return, episode_length, success_rate (NaN without
         finished episodes), reward_mean (mean per-step reward), ``<flag>_rate`` for each
         of :attr:`FLAGS`, the per-step mean of each of :attr:`TERMS`, the totals of :attr:`FAULTS` (where the env
-        reports them) and ``grasped_start_<flag>_rate`` over the episodes that began grasped."""
+        reports them) and ``<start>_<flag>_rate`` over the episodes of each of :attr:`STARTS`."""
         faults = [(v != 0) if k == "solver_overflow" else v for k, v in self._faults.items()]
         extra = torch.stack([self._extra[k] for k in self.FLAGS + self.TERMS] + [f.sum().double() for f in faults])
         values = torch.cat([self._sums, extra]).tolist()
-        started_grasped, *started_flags = self._grasped_starts.tolist()
-        self._grasped_starts.zero_()
+        starts = {kind: counts.tolist() for kind, counts in self._starts.items()}
+        for counts in self._starts.values():
+            counts.zero_()
         fault_totals = dict(zip(self._faults, values[6 + len(self.FLAGS) + len(self.TERMS) :], strict=True))
         n, ret, length, succ, rsum, steps = values[:6]
         flags = values[6 : 6 + len(self.FLAGS)]
@@ -151,12 +161,13 @@ class EpisodeStats:
         out.update({f"{k}_rate": (v / n if n else nan) for k, v in zip(self.FLAGS, flags, strict=True)})
         out.update({k: (v / steps if steps else nan) for k, v in zip(self.TERMS, terms, strict=True)})
         out.update(fault_totals)
-        out.update(
-            {
-                f"grasped_start_{k}_rate": (v / started_grasped if started_grasped else nan)
-                for k, v in zip(self.FLAGS, started_flags, strict=True)
-            }
-        )
+        for kind, (started, *started_flags) in starts.items():
+            out.update(
+                {
+                    f"{kind}_{k}_rate": (v / started if started else nan)
+                    for k, v in zip(self.FLAGS, started_flags, strict=True)
+                }
+            )
         return out
 
 

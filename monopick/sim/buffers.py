@@ -41,6 +41,7 @@ INFO_KEYS = (
     "solver_overflow",
     "grasping",
     "start_grasped",
+    "start_stacked",
     "final_state",
 )
 """``info`` entries: ``held`` (this step: the white cube off the table in the grip, the one test that the phase
@@ -49,7 +50,8 @@ reward terms, the episode's steps and return, faults counted over the env's life
 whose actions held NaN or inf, and the bitmask of MuJoCo-Warp's overflows, ``mujoco_warp.OverflowType``: contact or
 constraint buffers full, solver or line-search iteration limits reached ...), ``grasping`` (this step: the fingers
 closed on the white cube, lifted or not; the privileged state's entry :data:`~monopick.kernels.observe.STATE_SLICES`
-``"grasping"``), ``start_grasped`` (the episode began with the cube in the gripper, ``EnvConfig.grasped_starts``) and
+``"grasping"``), ``start_grasped`` (the episode began with the cube in the gripper, ``EnvConfig.grasped_starts`` or
+``stack_starts``), ``start_stacked`` (... at the stack pose, ``EnvConfig.stack_starts``) and
 the privileged state after the step's physics (for a world that finished, its last state)."""
 PHASE_FLAGS = ("grasped", "lifted_aligned", "stacked")
 """The episode's phase flags (``info`` entries, bool (N,)), in the order of the paper's Table 1."""
@@ -87,8 +89,9 @@ class EnvBuffers:
         self.info.update(episode_steps=zeros(n, dtype=count), episode_return=zeros(n))
         self.info.update(physics_resets=zeros(n, dtype=count), nonfinite_actions=zeros(n, dtype=count))
         self.info.update(grasping=zeros(n, dtype=flag), start_grasped=zeros(n, dtype=flag))
+        self.info["start_stacked"] = zeros(n, dtype=flag)
         self.info["final_state"] = zeros(n, STATE_DIM)
-        self.counters = {k: zeros(n, dtype=flag) for k in (*PHASE_FLAGS, "start_grasped")}
+        self.counters = {k: zeros(n, dtype=flag) for k in (*PHASE_FLAGS, "start_grasped", "start_stacked")}
         self.counters.update(steps=zeros(n, dtype=count), return_sum=zeros(n), episode_count=zeros(n, dtype=count))
         self.counters["settled_steps"] = zeros(n, dtype=count)
         self.jacobian = zeros(n, 6, 6)
@@ -98,7 +101,15 @@ class EnvBuffers:
         self.reward_terms = self._struct(RewardTerms(), reward="reward", **terms)
         report = {
             k: f"info.{k}"
-            for k in ("episode_steps", "episode_return", "held", *PHASE_FLAGS, "start_grasped", "final_state")
+            for k in (
+                "episode_steps",
+                "episode_return",
+                "held",
+                *PHASE_FLAGS,
+                "start_grasped",
+                "start_stacked",
+                "final_state",
+            )
         }
         self.report = self._struct(StepReport(), terminated="terminated", truncated="truncated", done="done", **report)
         counters = {k: f"counters.{k}" for k in self.counters}

@@ -20,6 +20,7 @@ camera (state policies read no image)."""
 PHYSICS_BACKENDS = ("mujoco-warp", "mujoco-c")
 """Physics back ends by ``EnvConfig.physics_backend`` (:func:`monopick.sim.physics.make_physics`)."""
 REWARD_KINDS = ("paper", "staged")
+GRIPPER_KINDS = ("binary", "position")
 """Rewards by ``EnvConfig.reward``; ``RewardParams.kind`` is the index here: 0 Algorithm 3
 (:mod:`monopick.kernels.reward`), 1 the staged reward (:func:`monopick.kernels.reward.staged_reward`)."""
 
@@ -101,6 +102,10 @@ class EnvConfig:
     """Friction cone: ``"elliptic"`` (holds a grasp without slip) or ``"pyramidal"``."""
     action_scale: tuple[float, float, float, float, float, float] = (0.1, 0.1, 0.1, 0.5, 0.5, 0.5)
     """End-effector pose change per policy step at action 1: (m, m, m, rad, rad, rad)."""
+    gripper: str = "binary"
+    """How the last action entry drives the fingers. ``"binary"`` (the paper's): both open to ``finger_open`` when
+    it is >= 0, else close to 0. ``"position"``: each finger's target is ``finger_open * (a + 1) / 2`` (a clipped
+    to [-1, 1]), so actions of +-1 act as in ``"binary"`` and a release can be learned a little at a time."""
     ik_damping: float = 0.05
     """Damping of the differential IK (damped least squares)."""
     joint_noise: float = 0.0
@@ -119,6 +124,10 @@ class EnvConfig:
     grasped_starts: float = 0.0
     """Share of episodes that begin with the white cube already closed in the gripper at the arm's start pose (set
     from the state, not by running the expert); ``info["start_grasped"]`` marks them. In [0, 1)."""
+    stack_starts: float = 0.0
+    """Share of episodes that begin at the stack pose: the white cube in the hand just above the purple one, the
+    fingers anywhere from shut on it to fully open (set from the state: :mod:`monopick.sim.stack_starts`);
+    ``info["start_stacked"]`` marks them, and ``info["start_grasped"]`` too. ``grasped_starts + stack_starts < 1``."""
     success_settle_steps: int = 0
     """0: success is the one-step test of the paper's task (stack pose, gripper let go, purple cube on the table);
     k >= 1: that must hold with the white cube slower than ``settle_speed`` for k consecutive steps, so tossing
@@ -213,10 +222,17 @@ class EnvConfig:
             raise ValueError(
                 f"EnvConfig.reward_alpha and reward_gamma must be > 0, got {self.reward_alpha}, {self.reward_gamma}"
             )
+        if self.gripper not in GRIPPER_KINDS:
+            raise ValueError(f"EnvConfig.gripper must be one of {GRIPPER_KINDS}, got {self.gripper!r}")
         if self.reward not in REWARD_KINDS:
             raise ValueError(f"EnvConfig.reward must be one of {REWARD_KINDS}, got {self.reward!r}")
         if not 0.0 <= self.grasped_starts < 1.0:
             raise ValueError(f"EnvConfig.grasped_starts must be in [0, 1), got {self.grasped_starts}")
+        if not 0.0 <= self.stack_starts < 1.0 - self.grasped_starts:
+            raise ValueError(
+                f"EnvConfig.stack_starts must be in [0, 1 - grasped_starts), got {self.stack_starts} with "
+                f"grasped_starts={self.grasped_starts}"
+            )
         if self.success_settle_steps < 0:
             raise ValueError(f"EnvConfig.success_settle_steps must be >= 0, got {self.success_settle_steps}")
         if self.success_bonus and self.success_settle_steps < 1:

@@ -57,6 +57,7 @@ from .kernel_params import control_params, episode_params, reset_params, reward_
 from .kinematics import GripKinematics
 from .physics import make_physics
 from .scene import build_scene, default_joint_q
+from .stack_starts import stack_start_arm_poses
 from .warp_stream import on_torch_stream
 
 ACTION_DIM = 7
@@ -127,6 +128,10 @@ class PickPlaceEnv:
             self._articulations_per_world = self.model.articulation_count // n
             self._articulation_mask = wp.zeros(self.model.articulation_count, dtype=wp.bool)
             self._default_robot_q = wp.array(default_joint_q(cfg.scene), dtype=float)
+            stack_arm_q = torch.zeros(1, 6)  # read only by stack starts
+            if cfg.stack_starts > 0.0:
+                stack_arm_q = stack_start_arm_poses(cfg, torch.tensor(cfg.scene.default_arm_q))
+            self._stack_arm_q = wp.array(stack_arm_q.numpy(), dtype=float)
         self._needs_reset = True
 
     # ----------------------------------------------------------------------------------------------------------
@@ -250,7 +255,7 @@ class PickPlaceEnv:
         wp.launch(
             reset_worlds,
             dim=self.num_envs,
-            inputs=[b.report.done, self._default_robot_q, self.reset_params, self.layout],
+            inputs=[b.report.done, self._default_robot_q, self._stack_arm_q, self.reset_params, self.layout],
             outputs=[
                 b.episode_counters,
                 b.views["obs.first"],
@@ -267,7 +272,7 @@ class PickPlaceEnv:
             outputs=[self._articulation_mask],
         )
         newton.eval_fk(self.model, self.state.joint_q, self.state.joint_qd, self.state, mask=self._articulation_mask)
-        if self.cfg.grasped_starts > 0.0:
+        if self.cfg.grasped_starts + self.cfg.stack_starts > 0.0:
             wp.launch(
                 place_in_gripper,
                 dim=self.num_envs,

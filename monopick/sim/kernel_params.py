@@ -8,7 +8,7 @@ from ..kernels.control import ControlParams, vec6
 from ..kernels.episode import EpisodeParams
 from ..kernels.reset import ResetParams
 from ..kernels.reward import RewardParams
-from .config import REWARD_KINDS, EnvConfig
+from .config import GRIPPER_KINDS, REWARD_KINDS, EnvConfig
 
 
 def control_params(cfg: EnvConfig, arm_step_limit: Sequence[float]) -> ControlParams:
@@ -16,6 +16,7 @@ def control_params(cfg: EnvConfig, arm_step_limit: Sequence[float]) -> ControlPa
     p = ControlParams()
     p.action_scale, p.step_limit = vec6(*cfg.action_scale), vec6(*arm_step_limit)
     p.damping, p.policy_dt, p.finger_open = cfg.ik_damping, cfg.policy_dt, cfg.scene.finger_open
+    p.gripper_position = GRIPPER_KINDS.index(cfg.gripper)
     return p
 
 
@@ -70,5 +71,6 @@ def reset_params(cfg: EnvConfig) -> ResetParams:
     p.table_x, p.table_y, p.table_z = spec.table_center
     p.xy_range, p.yaw_range, p.min_separation = cfg.cube_xy_range, cfg.cube_yaw_range, cfg.min_cube_separation
     p.white_size, p.purple_size, p.joint_noise = spec.white_size, spec.purple_size, cfg.joint_noise
-    p.grasped_starts, p.seed = cfg.grasped_starts, cfg.seed
+    p.finger_open = spec.finger_open
+    p.grasped_starts, p.stack_starts, p.seed = cfg.grasped_starts, cfg.stack_starts, cfg.seed
     return p

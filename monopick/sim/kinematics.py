@@ -55,3 +55,19 @@ def rotation_error(target: torch.Tensor, current: torch.Tensor) -> torch.Tensor:
     quat = pk.matrix_to_quaternion(r)  # w, x, y, z
     quat = torch.where(quat[..., :1] < 0, -quat, quat)
     return pk.quaternion_to_axis_angle(quat)
+
+
+def yaw_of(quat_xyzw: torch.Tensor) -> torch.Tensor:
+    """Rotation about z [rad] of quaternions (..., 4) stored x, y, z, w."""
+    x, y, z, w = quat_xyzw.unbind(-1)
+    return torch.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
+def downward_grip(finger_yaw: torch.Tensor) -> torch.Tensor:
+    """Rotation matrices (N, 3, 3) of a hand pointing down (z to -z) with its finger axis (y) at ``finger_yaw``."""
+    c, s = torch.cos(finger_yaw), torch.sin(finger_yaw)
+    zero, one = torch.zeros_like(c), torch.ones_like(c)
+    x_axis = torch.stack((-s, c, zero), -1)
+    y_axis = torch.stack((c, s, zero), -1)
+    z_axis = torch.stack((zero, zero, -one), -1)
+    return torch.stack((x_axis, y_axis, z_axis), -1)

@@ -29,7 +29,7 @@ import torch
 
 from ..kernels.observe import STATE_SLICES
 from ..sim.env import PickPlaceEnv
-from ..sim.kinematics import quat_to_matrix, rotation_error
+from ..sim.kinematics import downward_grip, quat_to_matrix, rotation_error, yaw_of
 
 
 @dataclass
@@ -69,22 +69,6 @@ class ExpertConfig:
     """Height above the white cube (or above the stacking pose) below which moves are slow."""
     max_in_hand_offset: float = 0.02
     """Largest correction for the held cube sitting off the grip centre."""
-
-
-def yaw_of(quat_xyzw: torch.Tensor) -> torch.Tensor:
-    """Rotation about z [rad] of quaternions (..., 4) stored x, y, z, w."""
-    x, y, z, w = quat_xyzw.unbind(-1)
-    return torch.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-
-
-def downward_grip(finger_yaw: torch.Tensor) -> torch.Tensor:
-    """Rotation matrices (N, 3, 3) of a hand pointing down (z to -z) with its finger axis (y) at ``finger_yaw``."""
-    c, s = torch.cos(finger_yaw), torch.sin(finger_yaw)
-    zero, one = torch.zeros_like(c), torch.ones_like(c)
-    x_axis = torch.stack((-s, c, zero), -1)
-    y_axis = torch.stack((c, s, zero), -1)
-    z_axis = torch.stack((zero, zero, -one), -1)
-    return torch.stack((x_axis, y_axis, z_axis), -1)
 
 
 class ScriptedExpert:

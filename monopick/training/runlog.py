@@ -1,6 +1,7 @@
 """The run's metrics log: ``metrics.csv`` with fixed columns, and the same scalars for TensorBoard when it is
 installed. One row per training iteration; per-episode columns are means over the episodes that ended in it
-(``episodes`` says how many), those that began with the cube in the gripper apart (``grasped_start_*``)."""
+(``episodes`` says how many), those that began with the cube in the gripper apart (``grasped_start_*``, and at
+the stack pose ``stack_start_*``)."""
 
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ CSV_COLUMNS = (
     "grasp_rate", "lift_align_rate", "stack_rate", "r_dis", "r_lif", "r_ali", "r_sta",
     "actor_loss", "critic_loss", "kl", "clip_fraction", "entropy", "lr", "teacher_share", "val_loss",
     "physics_resets", "nonfinite_actions", "solver_overflow_worlds",
-    "grasped_start_lift_align_rate", "grasped_start_stack_rate",
+    "grasped_start_lift_align_rate", "grasped_start_stack_rate", "stack_start_stack_rate",
 )  # fmt: skip
 FROM_RUNNER = {
     "episodes": "episode/episodes",
@@ -33,6 +34,7 @@ FROM_RUNNER = {
     "solver_overflow_worlds": "episode/solver_overflow",
     "grasped_start_lift_align_rate": "episode/grasped_start_lifted_aligned_rate",
     "grasped_start_stack_rate": "episode/grasped_start_stacked_rate",
+    "stack_start_stack_rate": "episode/stack_start_stacked_rate",
 }
 
 
