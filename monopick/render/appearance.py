@@ -119,7 +119,8 @@ class Appearance:
 
     def load_state_dict(self, state: dict[str, torch.Tensor]) -> None:
         """Restore :meth:`state_dict` output of an object with the same spec and world count."""
-        missing = sorted(set(self.state_dict()) - set(state))
+        expected = {f"values.{name}" for name in self.tensors} | {"generator", "noise_seed"}
+        missing = sorted(expected - set(state))
         if missing:
             raise ValueError(f"appearance state lacks {missing}: was it saved with another appearance?")
         for name, tensor in self.tensors.items():
