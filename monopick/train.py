@@ -28,7 +28,7 @@ from .cli_args import in_flag_words, non_negative_float, non_negative_int, posit
 from .rl.config import ConfigError, TrainConfig, add_config_arguments, config_from_args
 from .sim.config import EnvConfig, merge_env_settings, parse_env_setting
 from .training.checkpoints import load_checkpoint
-from .training.loop import RunSpec, checkpoint_path, train_run
+from .training.loop import STOP_FILE, RunSpec, checkpoint_path, train_run
 from .training.presets import PRESETS
 
 
@@ -185,7 +185,10 @@ def _comparable(name: str, value: Any) -> Any:
 
 
 def _launch_ranks(args: argparse.Namespace, argv: list[str]) -> int:
-    """Re-run this command under ``torchrun`` with one process per GPU."""
+    """Re-run this command under ``torchrun`` with one process per GPU, in a session of its own: a Ctrl-C or a
+    SIGTERM reaches this process alone, which asks the ranks to stop through the run folder's stop file (they finish
+    the iteration, save and exit; torchrun too); a second one terminates them."""
+    import signal
     import subprocess
 
     rest = [a for i, a in enumerate(argv) if a != "--gpus" and (i == 0 or argv[i - 1] != "--gpus")]
@@ -194,12 +197,28 @@ def _launch_ranks(args: argparse.Namespace, argv: list[str]) -> int:
     command += ["-m", "monopick.train", *rest]
     env = dict(os.environ, NCCL_NVLS_ENABLE="0")
     env.setdefault("OMP_NUM_THREADS", "1")  # CPU ranks (gloo): one core each, as Warp's CPU kernels use
-    process = subprocess.Popen(command, env=env)
-    while True:
-        try:
-            return process.wait()
-        except KeyboardInterrupt:  # the ranks got the Ctrl-C too: they finish their iteration and save
-            print("monopick train: waiting for the ranks to save their checkpoints", flush=True)
+    stop = Path(args.out or f"runs/{args.preset}") / STOP_FILE
+    stop.unlink(missing_ok=True)  # a stale one would stop the new run at once
+    process = subprocess.Popen(command, env=env, start_new_session=True)
+    asked = False
+
+    def ask_to_stop(signum: int, frame: object) -> None:
+        nonlocal asked
+        if asked:
+            os.killpg(process.pid, signal.SIGTERM)
+            return
+        asked = True
+        stop.parent.mkdir(parents=True, exist_ok=True)
+        stop.touch()
+        print("\nmonopick train: the ranks finish this iteration and save (Ctrl-C again stops them)", flush=True)
+
+    previous = {s: signal.signal(s, ask_to_stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        return process.wait()
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+        stop.unlink(missing_ok=True)
 
 
 def train(argv: list[str] | None = None) -> Path:

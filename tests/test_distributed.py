@@ -144,3 +144,36 @@ def test_a_two_rank_run_resumed_equals_the_unbroken_run(tmp_path):
         assert a["iteration"] == b["iteration"] == 2, rank
         assert a.pop("wall_s") > 0 and b.pop("wall_s") > 0
         assert_identical(a, b, f"rank {rank}")
+
+
+def test_sigterm_to_the_two_rank_launcher_stops_both_ranks_saved_and_clean(tmp_path):
+    """The launcher alone gets the signal (torchrun runs in its own session): it writes the run folder's stop
+    file, both ranks finish their iteration, save and exit, torchrun exits cleanly (no traceback), and the
+    launcher returns 0 having removed the stop file; a stale stop file does not stop the next run at once."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from monopick.training.checkpoints import load_checkpoint
+    from monopick.training.loop import STOP_FILE
+
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / STOP_FILE).touch()  # stale: left by a launcher that was killed
+    command = [sys.executable, "-m", "monopick.train", "--preset", "cpu-state", "--gpus", "2", "--device", "cpu"]
+    command += ["--num-envs", "2", "--ppo-horizon", "4", "--iterations", "100000", "--quiet", "--out", str(out)]
+    launcher = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    metrics = out / "metrics.csv"
+    deadline = time.monotonic() + 600
+    while not (metrics.is_file() and len(metrics.read_text().splitlines()) > 2):
+        assert launcher.poll() is None and time.monotonic() < deadline, launcher.communicate()[0][-3000:]
+        time.sleep(0.5)
+    launcher.send_signal(signal.SIGTERM)
+    output = launcher.communicate(timeout=300)[0]
+    assert launcher.returncode == 0, output[-3000:]
+    assert "Traceback" not in output and "interrupted" in output, output[-3000:]
+    assert not (out / STOP_FILE).exists()
+    iterations = [load_checkpoint(out / name)["iteration"] for name in ("checkpoint.pt", "checkpoint.rank1.pt")]
+    logged = len(metrics.read_text().splitlines()) - 1
+    assert iterations[0] == iterations[1] == logged >= 2

@@ -248,3 +248,24 @@ def test_sigterm_asks_for_the_save_and_only_a_second_ctrl_c_stops_at_once():
         with pytest.raises(KeyboardInterrupt):
             os.kill(os.getpid(), signal.SIGINT)
     assert signal.getsignal(signal.SIGTERM) != stop._handle  # the handlers are given back
+
+
+def test_a_stop_file_in_the_run_folder_stops_the_run_after_the_iteration_under_way(tmp_path, monkeypatch):
+    """What the --gpus launcher writes on Ctrl-C or SIGTERM: read before each iteration, it ends the run saved,
+    without an error code (torchrun would take one for a crashed rank)."""
+    from monopick.rl.runner import Runner
+    from monopick.training.loop import STOP_FILE
+
+    out = tmp_path / "run"
+    original, calls = Runner.train_iteration, []
+
+    def stop_file_during_the_second(self):
+        calls.append(1)
+        if len(calls) == 2:
+            (out / STOP_FILE).touch()
+        return original(self)
+
+    monkeypatch.setattr(Runner, "train_iteration", stop_file_during_the_second)
+    assert train([*SMOKE, "--iterations", "5", "--out", str(out)]) == out
+    assert len(calls) == 2 and load_checkpoint(out / "checkpoint.pt")["iteration"] == 2
+    assert len(rows(out)) == 2

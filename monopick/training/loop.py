@@ -139,11 +139,13 @@ def train_run(spec: RunSpec, resumed: dict[str, Any] | None = None) -> Path:
     iteration = start_iteration
     deadline = None if spec.max_minutes is None else time.perf_counter() + 60.0 * spec.max_minutes
     interrupt = DeferredInterrupt()
+    asked_by_file = False
     try:
         with interrupt:
             for iteration in progress:
                 over_time = deadline is not None and time.perf_counter() > deadline
-                if distributed.agree_any(over_time or interrupt.requested, env_cfg.resolved_device()):
+                asked_by_file = (spec.out / STOP_FILE).exists()
+                if distributed.agree_any(over_time or interrupt.requested or asked_by_file, env_cfg.resolved_device()):
                     break
                 metrics = runner.train_iteration()
                 if (iteration + 1) % spec.checkpoint_every == 0:
@@ -171,9 +173,9 @@ def train_run(spec: RunSpec, resumed: dict[str, Any] | None = None) -> Path:
     plots = plot_run(spec.out)
     steps_total = runner.env_steps * distributed.world_size()
     ended = "done" if iteration == spec.iterations else f"time limit (--resume continues to {spec.iterations})"
-    ended = "interrupted (--resume continues)" if interrupt.requested else ended
+    ended = "interrupted (--resume continues)" if interrupt.requested or asked_by_file else ended
     print(f"{ended}: {iteration} iterations, {steps_total} env steps; {spec.out} ({', '.join(p.name for p in plots)})")
-    if interrupt.requested:
+    if interrupt.requested:  # asked by the stop file, the ranks exit 0: torchrun takes any other code as a crash
         raise SystemExit(130)
     return spec.out
 
@@ -187,6 +189,11 @@ def _log_iteration(log: MetricLog, progress: tqdm, iteration: int, runner: Any, 
     progress.set_postfix(
         sps=f"{row['steps_per_s']:.0f}", reward=f"{row['episode_reward']:.1f}", stack=f"{row['stack_rate']:.2f}"
     )
+
+
+STOP_FILE = "STOP"
+"""A file of this name in the run folder asks every rank to stop as :class:`DeferredInterrupt` does: the ``--gpus``
+launcher writes it on Ctrl-C or SIGTERM, so torchrun and the ranks never see a signal and all exit cleanly."""
 
 
 class DeferredInterrupt:
