@@ -156,3 +156,32 @@ PRESETS["ppo-state-cpu"] = {
     "ppo": dict(PRESETS["ppo-state"]["ppo"]),
     "iterations": 3000,
 }
+PRESETS["paper-pixels-robust"] = {
+    "doc": "paper-pixels made robust to what it never saw (issue #31): DAgger from the shipped policy (pass "
+    "--init-policy monopick/pretrained/paper-pixels.pt) under the training appearance (light, tints, noise, zoom, "
+    "mount, all mild), with augmentation of the student's images wider than the held-out perturbations (shifts, "
+    "rotations, zooms, brightness, contrast, colour, noise; the expert's labels read the state); the student drives "
+    "from the first iteration, a quarter of the envs stays with the expert and the 131k-pair dataset keeps earlier "
+    "data, at a fifth of paper-pixels' lr so the task is not forgotten; 2048 GPU envs (on 2 CPU cores: "
+    "paper-pixels-robust-cpu)",
+    "env": {**PRESETS["paper-pixels"]["env"], "appearance": "train"},
+    "ppo": {
+        **PRESETS["paper-pixels"]["ppo"],
+        "teacher_iterations": 1,
+        "lr": 1e-4,
+        "augment_shift": 3,
+        "augment_rotate_deg": 4.0,
+        "augment_zoom": 0.15,
+        "augment_brightness": 0.45,
+        "augment_contrast": 0.3,
+        "augment_color": 0.35,
+        "augment_noise": 10.0,
+    },
+    "iterations": 300,
+}
+PRESETS["paper-pixels-robust-cpu"] = {
+    "doc": "paper-pixels-robust on the CPU: 128 envs, the dataset and minibatches scaled to them",
+    "env": {**PRESETS["paper-pixels-robust"]["env"], "num_envs": 128, "device": "cpu"},
+    "ppo": {**PRESETS["paper-pixels-robust"]["ppo"], "teacher_buffer": 32768, "num_minibatches": 4},
+    "iterations": 600,
+}
