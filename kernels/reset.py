@@ -36,6 +36,8 @@ class ResetParams:
     joint_noise: float
     grasped_starts: float
     stack_starts: float
+    hand_offset: float
+    """Grasped and stack starts hold the white cube up to this far above the grip site [m] (``EnvConfig``)."""
     seed: int
 
 
@@ -168,6 +170,7 @@ def reset_worlds(
 @wp.kernel
 def place_in_gripper(
     done_in: wp.array(dtype=wp.bool),
+    params: ResetParams,
     layout: WorldLayout,
     counters_in: EpisodeCounters,
     joint_q_out: wp.array(dtype=float),
@@ -175,8 +178,10 @@ def place_in_gripper(
     body_qd_out: wp.array(dtype=wp.spatial_vector),
 ):
     """For the worlds just reset with a grasped or a stack start: the white cube's free joint and body at the grip
-    site's pose (its faces square to the fingers), at rest; for a stack start the purple cube moved under it, on the
-    table (its yaw as drawn). Runs after forward kinematics has placed the hand."""
+    site's pose (its faces square to the fingers), moved up along the hand's axis by a draw from
+    ``[0, hand_offset]`` (a grasp from the table holds the cube wherever the fingers closed on it), at rest; for a
+    stack start the purple cube moved under it, on the table (its yaw as drawn). Runs after forward kinematics has
+    placed the hand."""
     world = wp.tid()
     if not (done_in[world] and counters_in.start_grasped[world]):
         return
@@ -184,6 +189,11 @@ def place_in_gripper(
     grip = body_q_out[base + layout.grip_body]
     p = wp.transform_get_translation(grip)
     q = wp.transform_get_rotation(grip)
+    if params.hand_offset > 0.0:  # a stream of its own: the reset's draws stay those of a run without offsets
+        episode = counters_in.episode_count[world] - 1
+        rng = wp.rand_init(params.seed + 104729, world + done_in.shape[0] * episode)
+        p = p - wp.randf(rng, 0.0, params.hand_offset) * wp.quat_rotate(q, wp.vec3(0.0, 0.0, 1.0))
+        grip = wp.transform(p, q)
     coord = world * layout.coords_per_world + layout.white_coord
     for i in range(3):
         joint_q_out[coord + i] = p[i]

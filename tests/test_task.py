@@ -15,6 +15,7 @@ from monopick.rl.learner import Learner
 from monopick.rl.runner import EpisodeStats
 from monopick.sim.config import parse_env_setting
 from monopick.sim.kernel_params import reward_params
+from monopick.sim.kinematics import quat_to_matrix
 from monopick.training.expert import ScriptedExpert
 
 WHITE, PURPLE, TIP_L, TIP_R, GRIP = range(5)
@@ -244,6 +245,27 @@ def test_stack_starts_put_the_cube_in_the_hand_over_the_purple_one_and_opening_t
         assert not held_info["stacked"][stacked].any()
     assert torch.equal(ended, stacked)
     assert torch.all(held_info["grasping"][stacked])
+
+
+def test_a_hand_offset_holds_started_cubes_above_the_grip_site_and_moves_nothing_else(rng):
+    seed = int(rng.integers(1000))
+    settings = dict(num_envs=32, device="cpu", seed=seed, renderer="none", grasped_starts=0.4, stack_starts=0.4)
+    at_site = PickPlaceEnv(EnvConfig(**settings)).reset()["state"]
+    env = PickPlaceEnv(EnvConfig(**settings, start_hand_offset=0.012))
+    s = env.reset()["state"]
+    began = env.buffers.counters["start_grasped"].clone()
+    stacked = env.buffers.counters["start_stacked"].clone()
+    assert int((began & ~stacked).sum()) >= 3 and int(stacked.sum()) >= 3
+    torch.testing.assert_close(s[~began], at_site[~began], rtol=0, atol=0)  # the other worlds' draws
+    torch.testing.assert_close(s[:, 14:], at_site[:, 14:], rtol=0, atol=0)  # the hands and fingers as without
+    up = s[began, 0:3] - s[began, 14:17]
+    along = -quat_to_matrix(s[began, 17:21])[:, :, 2]  # against the hand's z axis, which points down at the cube
+    height = (up * along).sum(1)
+    torch.testing.assert_close(up, height[:, None] * along, rtol=0, atol=1e-6)
+    assert height.min() >= -1e-6 and height.max() <= 0.012 + 1e-6 and height.std() > 0.002
+    torch.testing.assert_close(s[stacked, 0:2], s[stacked, 7:9], rtol=0, atol=1e-6)  # the purple cube under it
+    env.forward()  # the free joints and the body poses written by the reset agree with forward kinematics
+    torch.testing.assert_close(wp.to_torch(env.state.body_q)[..., :3].reshape(32, -1, 3)[:, env.index.white], s[:, 0:3])
 
 
 def test_a_settled_stack_ends_at_least_three_steps_after_the_one_step_test():

@@ -128,6 +128,10 @@ class EnvConfig:
     """Share of episodes that begin at the stack pose: the white cube in the hand just above the purple one, the
     fingers anywhere from shut on it to fully open (set from the state: :mod:`monopick.sim.stack_starts`);
     ``info["start_stacked"]`` marks them, and ``info["start_grasped"]`` too. ``grasped_starts + stack_starts < 1``."""
+    start_hand_offset: float = 0.0
+    """Grasped and stack starts hold the white cube this far at most (uniform from 0) above the grip site along the
+    hand's axis [m], as a grasp from the table holds it wherever the fingers closed; 0: at the grip site. (PPO that
+    learned to let go of cubes held at the grip site kept its own table grasps, 8 mm higher, shut: issue #29.)"""
     success_settle_steps: int = 0
     """0: success is the one-step test of the paper's task (stack pose, gripper let go, purple cube on the table);
     k >= 1: that must hold with the white cube slower than ``settle_speed`` for k consecutive steps, so tossing
@@ -228,6 +232,10 @@ class EnvConfig:
             raise ValueError(f"EnvConfig.reward must be one of {REWARD_KINDS}, got {self.reward!r}")
         if not 0.0 <= self.grasped_starts < 1.0:
             raise ValueError(f"EnvConfig.grasped_starts must be in [0, 1), got {self.grasped_starts}")
+        if not 0.0 <= self.start_hand_offset <= 0.5 * self.scene.white_size:
+            raise ValueError(
+                f"EnvConfig.start_hand_offset must be in [0, half the white cube's side], got {self.start_hand_offset}"
+            )
         if not 0.0 <= self.stack_starts < 1.0 - self.grasped_starts:
             raise ValueError(
                 f"EnvConfig.stack_starts must be in [0, 1 - grasped_starts), got {self.stack_starts} with "

@@ -276,7 +276,7 @@ class PickPlaceEnv:
             wp.launch(
                 place_in_gripper,
                 dim=self.num_envs,
-                inputs=[b.report.done, self.layout, b.episode_counters],
+                inputs=[b.report.done, self.reset_params, self.layout, b.episode_counters],
                 outputs=[self.state.joint_q, self.state.body_q, self.state.body_qd],
             )
         if self.appearance is not None:

@@ -73,4 +73,5 @@ def reset_params(cfg: EnvConfig) -> ResetParams:
     p.white_size, p.purple_size, p.joint_noise = spec.white_size, spec.purple_size, cfg.joint_noise
     p.finger_open = spec.finger_open
     p.grasped_starts, p.stack_starts, p.seed = cfg.grasped_starts, cfg.stack_starts, cfg.seed
+    p.hand_offset = cfg.start_hand_offset
     return p
