@@ -101,6 +101,7 @@ def test_the_expert_stacks_on_mujoco_c_at_the_presets_friction_and_slips_at_the_
         **PRESETS["ppo-state-cpu"]["env"],
         "num_envs": 8,
         "grasped_starts": 0.0,
+        "stack_starts": 0.0,
         "seed": 5,
         "episode_seconds": 8.0,
     }

@@ -43,8 +43,9 @@ PRESETS: dict[str, dict[str, Any]] = {
         "doc": "PPO from scratch on the privileged state, the task made learnable (issue #29): no camera, 20 Hz policy "
         "(physics at 120 Hz, 5 solver / 4 line-search iterations), 4 s episodes, moves of up to 0.5 m/s (faster "
         "random moves shake a held cube loose) and turns about the vertical alone, the staged reward with a settled "
-        "stack, 30 % of episodes begin with the cube in the gripper, friction 3 (grasps hold on both physics "
-        "backends), gamma 0.97; 4096 GPU envs (on 2 CPU cores: ppo-state-cpu)",
+        "stack, 30 % of episodes begin with the cube in the gripper and 20 % at the stack pose (the cube up to 12 mm "
+        "above the grip site in both), a position gripper with a std floor of 0.3, friction 3 (grasps hold on both "
+        "physics backends), gamma 0.97; 4096 GPU envs (on 2 CPU cores: ppo-state-cpu)",
         "env": {
             "num_envs": 4096,
             "renderer": "none",
@@ -56,9 +57,19 @@ PRESETS: dict[str, dict[str, Any]] = {
             "reward": "staged",
             "success_settle_steps": 3,
             "grasped_starts": 0.3,
+            "stack_starts": 0.2,
+            "start_hand_offset": 0.012,
+            "gripper": "position",
             "scene": {"friction": 3.0},
         },
-        "ppo": {"obs_mode": "state", "init_log_std": -1.0, "lr_schedule": "fixed", "lr": 3e-4, "gamma": 0.97},
+        "ppo": {
+            "obs_mode": "state",
+            "init_log_std": -1.0,
+            "gripper_std_floor": 0.3,
+            "lr_schedule": "fixed",
+            "lr": 3e-4,
+            "gamma": 0.97,
+        },
         "iterations": 3000,
     },
     "ppo-state-paper": {
