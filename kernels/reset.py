@@ -178,7 +178,7 @@ def place_in_gripper(
     body_qd_out: wp.array(dtype=wp.spatial_vector),
 ):
     """For the worlds just reset with a grasped or a stack start: the white cube's free joint and body at the grip
-    site's pose (its faces square to the fingers), moved up along the hand's axis by a draw from
+    site, upright, its faces square to the fingers, moved up along the hand's axis by a draw from
     ``[0, hand_offset]`` (a grasp from the table holds the cube wherever the fingers closed on it), at rest; for a
     stack start the purple cube moved under it, on the table (its yaw as drawn). Runs after forward kinematics has
     placed the hand."""
@@ -188,18 +188,19 @@ def place_in_gripper(
     base = world * layout.bodies_per_world
     grip = body_q_out[base + layout.grip_body]
     p = wp.transform_get_translation(grip)
-    q = wp.transform_get_rotation(grip)
+    # the hand points down: turned half about its x axis the cube stands upright, as on the table (its quaternion
+    # then reads as a table cube's, and policies that read it meet one cube, not an upside-down twin)
+    q = wp.transform_get_rotation(grip) * wp.quat_from_axis_angle(wp.vec3(1.0, 0.0, 0.0), wp.pi)
     if params.hand_offset > 0.0:  # a stream of its own: the reset's draws stay those of a run without offsets
         episode = counters_in.episode_count[world] - 1
         rng = wp.rand_init(params.seed + 104729, world + done_in.shape[0] * episode)
-        p = p - wp.randf(rng, 0.0, params.hand_offset) * wp.quat_rotate(q, wp.vec3(0.0, 0.0, 1.0))
-        grip = wp.transform(p, q)
+        p = p + wp.randf(rng, 0.0, params.hand_offset) * wp.quat_rotate(q, wp.vec3(0.0, 0.0, 1.0))
     coord = world * layout.coords_per_world + layout.white_coord
     for i in range(3):
         joint_q_out[coord + i] = p[i]
     for i in range(4):
         joint_q_out[coord + 3 + i] = q[i]
-    body_q_out[base + layout.white_body] = grip
+    body_q_out[base + layout.white_body] = wp.transform(p, q)
     body_qd_out[base + layout.white_body] = wp.spatial_vector()
     if counters_in.start_stacked[world]:
         coord = world * layout.coords_per_world + layout.purple_coord

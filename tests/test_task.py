@@ -263,6 +263,10 @@ def test_a_hand_offset_holds_started_cubes_above_the_grip_site_and_moves_nothing
     height = (up * along).sum(1)
     torch.testing.assert_close(up, height[:, None] * along, rtol=0, atol=1e-6)
     assert height.min() >= -1e-6 and height.max() <= 0.012 + 1e-6 and height.std() > 0.002
+    cube = quat_to_matrix(s[began, 3:7])
+    assert torch.all(cube[:, 2, 2] > 0.99)  # upright, as a cube on the table (its quaternion reads as one)
+    hand_across = quat_to_matrix(s[began, 17:21])[:, :, 1]  # the finger axis: square to two of the cube's faces
+    assert torch.all((cube.transpose(1, 2) @ hand_across[..., None]).abs().amax(1) > 0.999)
     torch.testing.assert_close(s[stacked, 0:2], s[stacked, 7:9], rtol=0, atol=1e-6)  # the purple cube under it
     env.forward()  # the free joints and the body poses written by the reset agree with forward kinematics
     torch.testing.assert_close(wp.to_torch(env.state.body_q)[..., :3].reshape(32, -1, 3)[:, env.index.white], s[:, 0:3])
