@@ -138,9 +138,7 @@ def reset_worlds(
         start_grasped = start < params.grasped_starts
         start_stacked = not start_grasped and start < params.grasped_starts + params.stack_starts
     if start_stacked:
-        pose = wp.randi(rng) % stack_arm_q_in.shape[0]
-        if pose < 0:
-            pose += stack_arm_q_in.shape[0]
+        pose = wp.randi(rng, 0, stack_arm_q_in.shape[0])
         for j in range(ARM_DOFS):
             joint_q_out[coord0 + layout.arm_first + j] = stack_arm_q_in[pose, j]
             joint_target_q_out[coord0 + layout.arm_first + j] = stack_arm_q_in[pose, j]

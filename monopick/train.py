@@ -184,6 +184,11 @@ def _comparable(name: str, value: Any) -> Any:
     return tuple(value) if isinstance(value, list) else value
 
 
+def run_folder(args: argparse.Namespace) -> Path:
+    """The run's folder: ``--out``, else ``runs/PRESET``."""
+    return Path(args.out or f"runs/{args.preset}")
+
+
 def _launch_ranks(args: argparse.Namespace, argv: list[str]) -> int:
     """Re-run this command under ``torchrun`` with one process per GPU, in a session of its own: a Ctrl-C or a
     SIGTERM reaches this process alone, which asks the ranks to stop through the run folder's stop file (they finish
@@ -197,7 +202,7 @@ def _launch_ranks(args: argparse.Namespace, argv: list[str]) -> int:
     command += ["-m", "monopick.train", *rest]
     env = dict(os.environ, NCCL_NVLS_ENABLE="0")
     env.setdefault("OMP_NUM_THREADS", "1")  # CPU ranks (gloo): one core each, as Warp's CPU kernels use
-    stop = Path(args.out or f"runs/{args.preset}") / STOP_FILE
+    stop = run_folder(args) / STOP_FILE
     stop.unlink(missing_ok=True)  # a stale one would stop the new run at once
     process = subprocess.Popen(command, env=env, start_new_session=True)
     asked = False
@@ -226,7 +231,7 @@ def train(argv: list[str] | None = None) -> Path:
     argv = sys.argv[1:] if argv is None else argv
     args = parse_args(argv)
     wp.config.log_level = wp.LOG_INFO if args.verbose else wp.LOG_WARNING
-    out = Path(args.out or f"runs/{args.preset}")
+    out = run_folder(args)
     path = checkpoint_path(out, int(os.environ.get("RANK", "0")))
     if args.resume and args.init_policy:
         raise ValueError("--init-policy starts a new run; --resume continues one: pass one of them")

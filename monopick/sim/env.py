@@ -130,7 +130,7 @@ class PickPlaceEnv:
             self._default_robot_q = wp.array(default_joint_q(cfg.scene), dtype=float)
             stack_arm_q = torch.zeros(1, 6)  # read only by stack starts
             if cfg.stack_starts > 0.0:
-                stack_arm_q = stack_start_arm_poses(cfg, torch.tensor(cfg.scene.default_arm_q))
+                stack_arm_q = stack_start_arm_poses(cfg)
             self._stack_arm_q = wp.array(stack_arm_q.numpy(), dtype=float)
         self._needs_reset = True
 

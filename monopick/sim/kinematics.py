@@ -63,6 +63,12 @@ def yaw_of(quat_xyzw: torch.Tensor) -> torch.Tensor:
     return torch.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
 
 
+def finger_yaw(rotation: torch.Tensor) -> torch.Tensor:
+    """Yaw [rad] (...,) of the finger axis (the hand's y axis) of hand rotations (..., 3, 3); inverse of
+    :func:`downward_grip` for a hand pointing down."""
+    return torch.atan2(rotation[..., 1, 1], rotation[..., 0, 1])
+
+
 def downward_grip(finger_yaw: torch.Tensor) -> torch.Tensor:
     """Rotation matrices (N, 3, 3) of a hand pointing down (z to -z) with its finger axis (y) at ``finger_yaw``."""
     c, s = torch.cos(finger_yaw), torch.sin(finger_yaw)

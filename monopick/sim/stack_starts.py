@@ -14,18 +14,16 @@ from __future__ import annotations
 import torch
 
 from .config import EnvConfig
-from .kinematics import GripKinematics, downward_grip, rotation_error
+from .kinematics import GripKinematics, downward_grip, finger_yaw, rotation_error
 
 STACK_START_GAP = 0.003
 """The white cube starts this far above resting on the purple one [m], so the two do not start in contact."""
 
 
-def stack_start_arm_poses(
-    cfg: EnvConfig, default_arm_q: torch.Tensor, count: int = 1024, iterations: int = 200
-) -> torch.Tensor:
+def stack_start_arm_poses(cfg: EnvConfig, count: int = 1024, iterations: int = 200) -> torch.Tensor:
     """Arm angles float32 (count, 6) [rad] that put the grip site over the reset area at the stack height.
 
-    Damped least squares from ``default_arm_q`` (6,) in float64 on the CPU (once per env: it needs no device).
+    Damped least squares from the scene's default arm pose in float64 on the CPU (once per env: it needs no device).
     Targets: xy uniform within ``cfg.cube_xy_range`` of the table centre, z the white cube's centre resting on the
     purple cube plus :data:`STACK_START_GAP`, the hand pointing down, its finger yaw the default pose's plus uniform
     noise within ``cfg.cube_yaw_range``; seeded by ``cfg.seed``. Poses the solver did not reach within 1 mm and
@@ -33,9 +31,9 @@ def stack_start_arm_poses(
     spec = cfg.scene
     generator = torch.Generator().manual_seed(int(cfg.seed) + 7919)
     kinematics = GripKinematics("cpu", torch.float64)
-    q = default_arm_q.detach().to("cpu", torch.float64).reshape(1, 6).repeat(count, 1)
+    q = torch.tensor(spec.default_arm_q, dtype=torch.float64).reshape(1, 6).repeat(count, 1)
     _, rotation, _ = kinematics.pose_and_jacobian(q[:1])
-    default_yaw = torch.atan2(rotation[0, 1, 1], rotation[0, 0, 1])
+    default_yaw = finger_yaw(rotation[0])
 
     def uniform(half_width: float) -> torch.Tensor:
         return (2.0 * torch.rand(count, generator=generator, dtype=torch.float64) - 1.0) * half_width

@@ -29,7 +29,7 @@ import torch
 
 from ..kernels.observe import STATE_SLICES
 from ..sim.env import PickPlaceEnv
-from ..sim.kinematics import downward_grip, quat_to_matrix, rotation_error, yaw_of
+from ..sim.kinematics import downward_grip, finger_yaw, quat_to_matrix, rotation_error, yaw_of
 
 
 @dataclass
@@ -102,7 +102,7 @@ class ScriptedExpert:
 
         # Fingers across the white cube: its yaw plus the multiple of 90 deg nearest the finger axis the hand had at
         # the episode's first step (a function of the scene, unlike the current hand's yaw).
-        current_yaw = torch.atan2(grip_rot[:, 1, 1], grip_rot[:, 0, 1])
+        current_yaw = finger_yaw(grip_rot)
         self.reference_yaw = torch.where(obs["first"], current_yaw, self.reference_yaw)
         cube_yaw = yaw_of(state[:, s["white_quat"]])
         quarter = math.pi / 2
