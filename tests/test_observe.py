@@ -8,7 +8,9 @@ import torch
 import warp as wp
 
 from monopick import EnvConfig, PickPlaceEnv
+from monopick.diff.transforms import quat_mul
 from monopick.kernels.observe import STATE_SLICES, canonical_cube_quat
+from monopick.sim.kinematics import quat_to_matrix
 
 
 @wp.kernel
@@ -24,17 +26,8 @@ def run_kernel(quats: np.ndarray) -> np.ndarray:
 
 
 def matrix(q: np.ndarray) -> np.ndarray:
-    """Rotation matrices (..., 3, 3) of quaternions (..., 4) x, y, z, w, float64."""
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    x, y, z, w = np.moveaxis(q, -1, 0)
-    return np.stack(
-        [
-            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
-            np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
-            np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
-        ],
-        -2,
-    )
+    """Rotation matrices (..., 3, 3) float64 of unit quaternions (..., 4) x, y, z, w."""
+    return quat_to_matrix(torch.from_numpy(q)).numpy()
 
 
 def cube_group() -> np.ndarray:
@@ -54,8 +47,7 @@ def random_quats(rng: np.random.Generator, n: int) -> np.ndarray:
     return q / np.linalg.norm(q, axis=1, keepdims=True)
 
 
-def test_the_canonical_quaternion_is_the_cube_orientation_nearest_the_identity():
-    rng = np.random.default_rng()
+def test_the_canonical_quaternion_is_the_cube_orientation_nearest_the_identity(rng):
     quats = random_quats(rng, 4096)
     got = run_kernel(quats)
     np.testing.assert_allclose(np.linalg.norm(got, axis=1), 1.0, atol=1e-5)
@@ -69,39 +61,24 @@ def test_the_canonical_quaternion_is_the_cube_orientation_nearest_the_identity()
     assert trace_gap.max() < 1e-5  # and as near the identity as the nearest (ties may pick either)
 
 
-def test_every_labelling_of_one_cube_gives_the_same_quaternion_and_an_upright_cube_its_own():
-    rng = np.random.default_rng()
+def test_every_labelling_of_one_cube_gives_the_same_quaternion_and_an_upright_cube_its_own(rng):
     quats = random_quats(rng, 512)
     turn = np.array([[0.5, 0.5, 0.5, 0.5], [0.0, 0.0, np.sqrt(0.5), np.sqrt(0.5)], [1.0, 0.0, 0.0, 0.0]])
     base = run_kernel(quats)
     for s in turn:  # q * s: the cube turned onto itself in its own frame (a 120, 90 and 180 deg turn)
-        x1, y1, z1, w1 = quats.T
-        x2, y2, z2, w2 = s
-        relabelled = np.stack(
-            [
-                w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-                w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-                w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-                w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-            ],
-            1,
-        )
+        relabelled = quat_mul(torch.from_numpy(quats), torch.from_numpy(s).expand(len(quats), 4)).numpy()
         np.testing.assert_allclose(run_kernel(-relabelled), base, atol=2e-5)
     yaw = rng.uniform(-0.99, 0.99, 256) * np.pi / 4
     upright = np.stack([0 * yaw, 0 * yaw, np.sin(yaw / 2), np.cos(yaw / 2)], 1)
     np.testing.assert_allclose(run_kernel(upright), upright.astype(np.float32), rtol=0, atol=0)
 
 
-def test_the_state_reads_a_cube_rolled_a_quarter_turn_as_the_upright_cube_it_equals():
-    env = PickPlaceEnv(
-        EnvConfig(num_envs=2, device="cpu", seed=int(np.random.default_rng().integers(1000)), renderer="none")
-    )
+def test_the_state_reads_a_cube_rolled_a_quarter_turn_as_the_upright_cube_it_equals(rng):
+    env = PickPlaceEnv(EnvConfig(num_envs=2, device="cpu", seed=int(rng.integers(1000)), renderer="none"))
     upright = env.reset()["state"][:, STATE_SLICES["white_quat"]].clone()
     coord = env.index.white_coord
-    x, y, z, w = upright.double().unbind(1)
-    c = np.sqrt(0.5)  # raw = upright * Rx(90 deg): the same cube, its body axes renamed
-    rolled = torch.stack([c * (w + x), c * (y + z), c * (z - y), c * (w - x)], 1).float()
-    env.joint_q[:, coord + 3 : coord + 7] = rolled
+    quarter_roll = torch.tensor([np.sqrt(0.5), 0.0, 0.0, np.sqrt(0.5)]).expand(2, 4)  # Rx(90 deg)
+    env.joint_q[:, coord + 3 : coord + 7] = quat_mul(upright, quarter_roll)  # the same cube, its body axes renamed
     state = env.forward()["state"]
     raw = wp.to_torch(env.state.body_q).reshape(2, -1, 7)[:, env.index.white, 3:7]
     assert (raw - upright).abs().max() > 0.3  # the physics holds the rolled labelling
