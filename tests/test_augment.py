@@ -24,9 +24,12 @@ def test_zero_strength_changes_nothing_and_any_strength_keeps_shape_dtype_device
     assert augment_images(x, Augmentation(), generator) is x
     before = x.clone()
     strong = Augmentation(shift=3, rotate_deg=10, zoom=0.1, brightness=0.3, contrast=0.3, color=0.2, noise=5.0)
+    for alone in ("shift", "rotate_deg", "zoom", "brightness", "contrast", "color", "noise"):
+        augment_images(x, Augmentation(**{alone: getattr(strong, alone)}), generator)
+        assert torch.equal(x, before), alone  # the rollout's / DAgger buffer's images are not touched
     y = augment_images(x, strong, generator)
     assert y.shape == x.shape and y.dtype == x.dtype and y.device == x.device
-    assert torch.equal(x, before)  # the rollout's / DAgger buffer's images are not touched
+    assert torch.equal(x, before)
     assert (y.float() - x.float()).abs().mean() > 5.0 and float(y.min()) >= 0.0 and float(y.max()) <= 255.0
 
 
@@ -63,6 +66,30 @@ def test_each_transform_does_what_its_setting_says(rng):
     angle = torch.atan2(r, c).abs()
     assert (torch.hypot(r, c) - 10).abs().max() < 1.0 and angle.max() <= math.radians(20) + 0.05
     assert angle.max() > math.radians(5)
+
+
+def test_a_shift_alone_is_a_crop_of_the_edge_padded_image_per_sample(rng):
+    """DrQ's random shift: each output is exactly one of the (2s + 1)^2 crops of its image padded with its edge
+    pixels, and the offsets differ between images."""
+    b, s = 12, 2
+    x = torch.as_tensor(rng.integers(0, 256, size=(b, 6, 9, 11)), dtype=torch.uint8)
+    generator = torch.Generator().manual_seed(int(rng.integers(1 << 31)))
+    shifted = augment_images(x, Augmentation(shift=s), generator)
+    padded = torch.nn.functional.pad(x.float(), (s, s, s, s), mode="replicate").to(torch.uint8)
+    offsets = []
+    for i in range(b):
+        found = [(dy, dx) for dy in range(2 * s + 1) for dx in range(2 * s + 1)
+                 if torch.equal(shifted[i], padded[i, :, dy : dy + 9, dx : dx + 11])]  # fmt: skip
+        assert len(found) == 1, (i, found)
+        offsets.append(found[0])
+    assert len(set(offsets)) > 1
+
+
+def test_colour_gains_are_the_same_for_every_stacked_frame(rng):
+    generator = torch.Generator().manual_seed(int(rng.integers(1 << 31)))
+    flat = torch.full((32, 6, 8, 8), 100.0)  # two stacked RGB frames
+    out = augment_images(flat, Augmentation(color=0.3, brightness=0.2, contrast=0.2), generator)
+    assert torch.allclose(out[:, :3], out[:, 3:]) and not torch.allclose(out[:, 0], out[:, 1])
 
 
 def test_strengths_are_learner_settings_checked_by_name():

@@ -43,3 +43,16 @@ def test_network_benchmark_times_every_preset_and_counts_parameters():
     assert [r["network"] for r in rows] == ["paper", "fast", "keypoints", "paper", "fast", "state"]
     assert all(r["samples_per_s"] > 0 and r["params"] > 1000 for r in rows)
     assert rows[0]["params"] > rows[1]["params"]  # the paper's network is the big one
+
+
+def test_augment_benchmark_times_this_version_beside_another_versions_file(tmp_path):
+    from pathlib import Path
+
+    import monopick.rl.augment
+    from benchmarks.augment import main as augment
+
+    copy = tmp_path / "augment_copy.py"
+    copy.write_text(Path(monopick.rl.augment.__file__).read_text())
+    rows = augment(["--batch-size", "4", "--image-size", "16", "--steps", "1", "--baseline", str(copy)])
+    assert [r["version"].split()[0] for r in rows] == ["this", "baseline"]
+    assert all(r["images_per_s"] > 0 and r["batch"] == [4, 6, 16, 16] for r in rows)

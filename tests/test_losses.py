@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 import torch
 
-from monopick.rl.augment import random_shift
 from monopick.rl.distributed import global_mean_std
 from monopick.rl.losses import (
     adaptive_lr,
@@ -109,19 +108,3 @@ def test_weighted_losses_and_moments_match_reference_over_the_kept_entries(rng) 
     mean, std = global_mean_std(t32(adv), w)
     assert float(mean) == pytest.approx(adv[keep].mean(), abs=1e-6)
     assert float(std) == pytest.approx(adv[keep].std(ddof=1), rel=1e-5)
-
-
-def test_random_shift_crops_a_replicate_padded_image_per_sample(rng):
-    images = torch.from_numpy(rng.integers(0, 256, (6, 3, 9, 11), dtype=np.uint8))
-    generator = torch.Generator().manual_seed(int(rng.integers(2**31)))
-    assert random_shift(images, 0, generator) is images
-    state = generator.get_state()
-    shifted = random_shift(images, 2, generator)
-    generator.set_state(state)
-    offsets = torch.randint(0, 5, (2, 6), generator=generator)
-    padded = torch.nn.functional.pad(images.float(), (2, 2, 2, 2), mode="replicate")
-    assert shifted.dtype == torch.uint8 and shifted.shape == images.shape
-    for b in range(6):
-        dy, dx = int(offsets[0, b]), int(offsets[1, b])
-        assert torch.equal(shifted[b], padded[b, :, dy : dy + 9, dx : dx + 11].to(torch.uint8)), b
-    assert not torch.equal(shifted, images)  # 25 offsets per image: identity for all 6 would be a bug

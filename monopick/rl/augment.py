@@ -4,8 +4,10 @@ only, on their device: the labels (DAgger's teacher reads the state) and the sto
 :func:`augment_images` draws, per image: a shift of up to ``shift`` pixels (replicate padding), a rotation of up to
 ``rotate_deg`` about the image centre and a zoom in ``[1 - zoom, 1 + zoom]`` (one bilinear resampling for both),
 a brightness gain in ``[1 - brightness, 1 + brightness]``, a contrast about the image mean in
-``[1 - contrast, 1 + contrast]``, a gain per colour channel in ``[1 - color, 1 + color]``, and Gaussian pixel noise
-of standard deviation ``noise`` (in grey levels of 255). Every strength 0 returns the images unchanged.
+``[1 - contrast, 1 + contrast]``, a gain per colour channel in ``[1 - color, 1 + color]`` (the same for each stacked
+frame), and Gaussian pixel noise of standard deviation ``noise`` (in grey levels of 255), independent per frame.
+Every strength 0 returns the images unchanged. The geometric transforms are one bilinear resampling and the
+photometric ones one affine map per channel: on a CPU this is most of a DAgger update's time.
 """
 
 from __future__ import annotations
@@ -34,54 +36,59 @@ class Augmentation:
         return any(getattr(self, name) for name in self.__dataclass_fields__)
 
 
-def random_shift(images: torch.Tensor, shift: int, generator: torch.Generator) -> torch.Tensor:
-    """Translate each image of ``images`` (B, C, H, W) by its own random offset in [-shift, shift] pixels along
-    each axis, filling with the edge pixels (the random-shift augmentation of DrQ / RAD). Same dtype out."""
-    if shift <= 0:
-        return images
-    b, _, h, w = images.shape
-    padded = nn.functional.pad(images.float(), (shift, shift, shift, shift), mode="replicate")
-    offsets = torch.randint(0, 2 * shift + 1, (2, b), generator=generator, device=images.device)
-    rows = offsets[0, :, None] + torch.arange(h, device=images.device)
-    cols = offsets[1, :, None] + torch.arange(w, device=images.device)
-    batch = torch.arange(b, device=images.device)[:, None, None]
-    shifted = padded.permute(0, 2, 3, 1)[batch, rows[:, :, None], cols[:, None, :]]  # (B, H, W, C)
-    return shifted.permute(0, 3, 1, 2).to(images.dtype).contiguous()
-
-
 def _uniform(b: int, half_width: float, like: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
     """(B,) draws in [1 - half_width, 1 + half_width]."""
     return 1.0 + half_width * (2.0 * torch.rand(b, generator=generator, device=like.device) - 1.0)
 
 
-def _rotate_and_zoom(images: torch.Tensor, aug: Augmentation, generator: torch.Generator) -> torch.Tensor:
-    b = images.shape[0]
-    angle = math.radians(aug.rotate_deg) * (2.0 * torch.rand(b, generator=generator, device=images.device) - 1.0)
+def _resample(images: torch.Tensor, aug: Augmentation, generator: torch.Generator) -> torch.Tensor:
+    """Shift, rotation and zoom of float ``images`` (B, C, H, W) in one bilinear resampling, edges replicated: an
+    integer shift alone lands on pixel centres, so it copies pixels exactly (DrQ's padded random crop)."""
+    b, _, h, w = images.shape
+    device = images.device
+    angle = math.radians(aug.rotate_deg) * (2.0 * torch.rand(b, generator=generator, device=device) - 1.0)
     scale = 1.0 / _uniform(b, aug.zoom, images, generator)  # sampling a smaller area enlarges the content
+    shift = torch.randint(-aug.shift, aug.shift + 1, (2, b), generator=generator, device=device).float()
     cos, sin = torch.cos(angle) * scale, torch.sin(angle) * scale
-    zero = torch.zeros_like(cos)
-    theta = torch.stack([torch.stack([cos, -sin, zero], -1), torch.stack([sin, cos, zero], -1)], 1)  # (B, 2, 3)
-    grid = nn.functional.affine_grid(theta, list(images.shape), align_corners=False)
+    # affine_grid's coordinates span [-1, 1] over the image: one pixel is 2 / W across, 2 / H down
+    row_x = torch.stack([cos, -sin, 2.0 * shift[1] / w], -1)
+    row_y = torch.stack([sin, cos, 2.0 * shift[0] / h], -1)
+    grid = nn.functional.affine_grid(torch.stack([row_x, row_y], 1), [b, 1, h, w], align_corners=False)
     return nn.functional.grid_sample(images, grid, mode="bilinear", padding_mode="border", align_corners=False)
+
+
+def _colour_gains(b: int, channels: int, aug: Augmentation, like: torch.Tensor, generator: torch.Generator):
+    """(B, C) gain of each image's channels: brightness per image times a gain per colour, the same colour gain for
+    every stacked frame (channels ``3k + i`` are colour ``i`` of frame ``k``)."""
+    gain = torch.ones(b, channels, device=like.device)
+    if aug.brightness > 0:
+        gain = gain * _uniform(b, aug.brightness, like, generator)[:, None]
+    if aug.color > 0:
+        colours = 3 if channels % 3 == 0 else channels
+        per_colour = _uniform(b * colours, aug.color, like, generator).view(b, colours)
+        gain = gain * per_colour.repeat(1, channels // colours)
+    return gain
 
 
 def augment_images(images: torch.Tensor, aug: Augmentation, generator: torch.Generator) -> torch.Tensor:
     """``images`` (B, C, H, W), uint8 or float in [0, 255], augmented per image (module doc); same dtype out."""
     if not aug.active:
         return images
-    out = random_shift(images, aug.shift, generator).float()
-    b = out.shape[0]
-    if aug.rotate_deg > 0 or aug.zoom > 0:
-        out = _rotate_and_zoom(out, aug, generator)
-    if aug.contrast > 0:
-        mean = out.mean(dim=(1, 2, 3), keepdim=True)
-        out = mean + (out - mean) * _uniform(b, aug.contrast, out, generator)[:, None, None, None]
-    if aug.brightness > 0:
-        out = out * _uniform(b, aug.brightness, out, generator)[:, None, None, None]
-    if aug.color > 0:
-        gains = _uniform(b * out.shape[1], aug.color, out, generator).view(b, -1, 1, 1)
-        out = out * gains
+    b, channels = images.shape[:2]
+    if aug.shift > 0 or aug.rotate_deg > 0 or aug.zoom > 0:
+        out = _resample(images.float(), aug, generator)
+    else:  # a copy: the steps below work in place, and the caller's images must stay as they were
+        out = images.to(torch.float32, copy=True)
+    if aug.contrast > 0 or aug.brightness > 0 or aug.color > 0:
+        # contrast about the image mean, then the gains, as one affine map per (image, channel): c x + (1 - c) m
+        gain = _colour_gains(b, channels, aug, out, generator)
+        offset = torch.zeros_like(gain)
+        if aug.contrast > 0:
+            contrast = _uniform(b, aug.contrast, out, generator)[:, None]
+            offset = (1.0 - contrast) * out.mean(dim=(1, 2, 3))[:, None] * gain
+            gain = gain * contrast
+        out = torch.addcmul(offset[:, :, None, None], out, gain[:, :, None, None])
     if aug.noise > 0:
-        out = out + aug.noise * torch.randn(out.shape, generator=generator, device=out.device)
-    out = out.clamp(0.0, 255.0)
-    return out.round().to(images.dtype) if not images.dtype.is_floating_point else out.to(images.dtype)
+        out.add_(torch.randn(out.shape, generator=generator, device=out.device), alpha=aug.noise)
+    out = out.clamp_(0.0, 255.0)
+    return out.round_().to(images.dtype) if not images.dtype.is_floating_point else out.to(images.dtype)
