@@ -133,7 +133,8 @@ def test_a_two_rank_run_resumed_equals_the_unbroken_run(tmp_path):
     def log(folder):
         with (folder / "metrics.csv").open() as f:
             rows = list(csv.DictReader(f))
-        return [{k: v for k, v in row.items() if k not in ("wall_s", "steps_per_s")} for row in rows]
+        timings = ("wall_s", "steps_per_s", "collect_s", "update_s")
+        return [{k: v for k, v in row.items() if k not in timings} for row in rows]
 
     assert [row["iteration"] for row in log(resumed)] == ["1", "2"] and float(log(resumed)[1]["episodes"]) > 0
     assert log(resumed) == log(straight)
