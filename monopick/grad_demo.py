@@ -27,7 +27,7 @@ from .sim.config import resolve_device
 
 DEMOS: dict[str, dict] = {
     "pose": {"iterations": 60, "lr": 0.05, "doc": "the white cube's x, y and yaw from one eye-in-hand image"},
-    "mount": {"iterations": 100, "lr": 0.05, "doc": "the wrist camera's mounting offset from four views"},
+    "mount": {"iterations": 150, "lr": 0.05, "doc": "the wrist camera's mounting offset from four views"},
     "sysid": {"iterations": 30, "lr": 1.0, "doc": "a sliding cube's friction coefficient and mass from its path"},
 }
 SHOWN_WORLDS = 4

@@ -2,7 +2,7 @@
 offset and rotation. Each world's arm takes ``views`` joint configurations near its start pose; the hard camera's
 images there, with the true mount, are the targets. From a guess off by up to 1 cm and 2 deg, the mount (the same
 in every view of a world) is recovered by gradient descent on the soft images' loss over all views (the soft edge
-narrowing from 1 to 0.25 px), against a (1+1)-ES given as many forward renders.
+narrowing from 1 to 0.1 px), against a (1+1)-ES given as many forward renders.
 
 The mount is parametrised around the guess: ``M = M_guess * (t, exp(r))`` with ``t`` [m] and the rotation vector
 ``r`` [rad] in the mount's own frame; the errors are against the true mount.
@@ -21,7 +21,9 @@ from .camera import SoftCamera, to_srgb
 from .search import Problem
 from .transforms import axis_angle_quat, quat_angle, quat_rotate, transform_mul
 
-EDGES_PX = (1.0, 0.5, 0.25)
+EDGES_PX = (1.0, 0.5, 0.25, 0.1)
+"""Soft edge of each stage [px]. The loss against the hard targets is least a millimetre or two off the true mount
+at a 0.25 px edge (the blurred silhouettes' bias); a last stage at 0.1 px removes most of it."""
 TOLERANCE_MM, TOLERANCE_DEG = 2.0, 0.2
 
 
