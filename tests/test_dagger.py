@@ -90,6 +90,26 @@ def test_control_passes_from_teacher_to_student_on_schedule(rng):
         assert not torch.allclose(own, torch.tanh(observed[3, t] @ weights), atol=1e-3)
 
 
+def test_a_warmup_only_collects_with_the_teacher_then_the_schedule_starts(rng):
+    warmup = int(rng.integers(1, 4))
+    runner, env, weights = make_runner(rng, teacher_iterations=1, buffer=12 * (warmup + 2), teacher_warmup=warmup)
+    before = copy.deepcopy(runner.learner.model.state_dict())
+    for _ in range(warmup):
+        assert runner.teacher_share == 1.0
+        metrics = runner.train_iteration()
+        assert metrics["teacher_share"] == 1.0 and metrics["actor_loss"] != metrics["actor_loss"]  # NaN: no fit
+    for name, value in runner.learner.model.state_dict().items():
+        torch.testing.assert_close(value, before[name], msg=name)  # not one weight moved
+    assert runner.learner.updates == 0 and runner.stored == 12 * warmup
+    for t in range(3 * warmup):  # every env was driven by the teacher
+        torch.testing.assert_close(env.received[t], torch.tanh(env.emitted[t] @ weights))
+    first = runner.train_iteration()  # the first regression, on the warm-up's pairs and its own
+    assert first["teacher_share"] == 1.0 and first["actor_loss"] > 0 and runner.learner.updates == 1
+    assert runner.teacher_share == 0.0  # teacher_iterations=1: the student drives from here on
+    with pytest.raises(ConfigError, match="teacher_warmup"):
+        DaggerConfig(teacher_warmup=-1)
+
+
 def test_the_teacher_floor_keeps_its_envs_with_the_teacher_after_the_handover(rng):
     runner, env, weights = make_runner(rng, num_envs=4, teacher_iterations=1, buffer=48, teacher_floor=0.5)
     for _ in range(3):
@@ -109,7 +129,9 @@ def test_the_teacher_floor_keeps_its_envs_with_the_teacher_after_the_handover(rn
 
 
 def test_held_out_envs_never_enter_the_dataset_and_score_the_student(rng):
-    runner, env, weights = make_runner(rng, num_envs=8, teacher_iterations=1, buffer=72, teacher_holdout=0.25)
+    eps = float(rng.choice([1e-4, 10 ** rng.uniform(-3, -1)]))  # the default, or another floor of the weights
+    runner, env, weights = make_runner(rng, num_envs=8, teacher_iterations=1, buffer=72, teacher_holdout=0.25,
+                                       teacher_variance_eps=eps)  # fmt: skip
     metrics = [runner.train_iteration() for _ in range(3)]
     assert runner.stored == 3 * 3 * 6
     assert set(runner.buffer["state"][:, 1].long().tolist()) == set(range(6))  # envs 6 and 7 are held out
@@ -117,13 +139,15 @@ def test_held_out_envs_never_enter_the_dataset_and_score_the_student(rng):
     label_variance = runner.labels[: runner.stored].double().var(0)  # the last update's weights
     executed = torch.stack(env.received[6:9]).double()[:, 6:]  # last iteration, share 0: the student drives
     answers = torch.tanh(torch.stack(env.emitted[6:9])[:, 6:] @ weights).double()
-    expected = ((executed - answers).square() / (label_variance + 1e-4)).mean()
+    expected = ((executed - answers).square() / (label_variance + eps)).mean()
     assert metrics[-1]["val_loss"] == pytest.approx(float(expected), rel=1e-5)
     assert metrics[-1]["val_loss"] > 0
     without = make_runner(rng, num_envs=8, teacher_iterations=1, buffer=72)[0].train_iteration()
     assert without["val_loss"] != without["val_loss"]  # NaN without a holdout
     with pytest.raises(ConfigError, match="leave none"):
         make_runner(rng, num_envs=4, teacher_floor=0.5, teacher_holdout=0.5)
+    with pytest.raises(ConfigError, match="teacher_variance_eps"):
+        DaggerConfig(teacher_variance_eps=0.0)
 
 
 def test_the_student_fits_a_teacher_it_can_represent(rng):

@@ -227,6 +227,16 @@ class DaggerConfig:
     teacher_holdout: float = 0.0
     """DAgger: this share of the envs (the last ones) never enters the dataset; they log ``val_loss`` (the imitation
     loss on scenes the actor was never trained on) and, when > 0, the success rates count only them"""
+    teacher_warmup: int = 0
+    """DAgger: iterations that only collect, the teacher driving every env, before the first regression. The loss
+    divides each action's error by that action's label variance over the dataset; over the first steps after a
+    reset the gripper label never changes and its weight is 1e4, which tears a pretrained actor down within a few
+    updates: a fine-tune (``--init-policy``) sets about one episode's worth"""
+    teacher_variance_eps: float = 1e-4
+    """DAgger: added to each action's label variance before the loss divides that action's error by it. An action the
+    expert holds constant (roll and pitch in the paper's task) then weighs 1 / eps: 1e4 pulls an actor that meets
+    new images (augmentation, randomised looks) towards exactly 0 there before anything else; about the variance of
+    the expert's used moves (3e-3 at 60 Hz) weighs them alike"""
     teacher_lr_decay: int = 0
     """DAgger: the lr falls linearly from lr to teacher_lr_final * lr over this many iterations, then stays there
     (0 = constant lr)"""
@@ -237,6 +247,8 @@ class DaggerConfig:
         _require(self.teacher_iterations >= 1, f"teacher_iterations must be >= 1, got {self.teacher_iterations}")
         for name in ("teacher_floor", "teacher_holdout"):
             _require(0.0 <= getattr(self, name) < 1.0, f"{name} must be in [0, 1), got {getattr(self, name)}")
+        _require(self.teacher_variance_eps > 0, f"teacher_variance_eps must be > 0, got {self.teacher_variance_eps}")
+        _require(self.teacher_warmup >= 0, f"teacher_warmup must be >= 0 iterations, got {self.teacher_warmup}")
         _require(self.teacher_lr_decay >= 0, f"teacher_lr_decay must be >= 0 iterations, got {self.teacher_lr_decay}")
         _require(0.0 < self.teacher_lr_final <= 1.0, f"teacher_lr_final must be in (0, 1], got {self.teacher_lr_final}")
 

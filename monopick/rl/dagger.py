@@ -13,8 +13,11 @@ what the paper allows (RGB + CPE; the teacher is not deployed, like an asymmetri
 3. the actor regresses the teacher's action with ``mini_epochs * num_minibatches`` Adam steps on minibatches drawn
    uniformly from the latest ``teacher_buffer`` pairs, at ``lr`` or, with ``teacher_lr_decay``, at an lr that
    falls linearly to ``teacher_lr_final * lr``. The squared error of each action number is divided by that
-   number's variance over the dataset: the gripper command (+-1) would otherwise drown the small pose deltas that
-   decide whether the fingers end up around the cube.
+   number's variance over the dataset plus ``teacher_variance_eps``: the gripper command (+-1) would otherwise drown
+   the small pose deltas that decide whether the fingers end up around the cube.
+
+With ``teacher_warmup``, the first iterations only collect (the teacher drives every env, the held-out ones
+too), so that the loss weights of step 3 are the label variances of whole episodes, not of the start pose's.
 
 The last ``teacher_holdout`` share of the envs is a validation set: driven like the other student envs, never
 stored. The actor meets the same scenes again and again in its dataset, and on them it grasps far more often than
@@ -89,8 +92,15 @@ class DaggerRunner:
         self._params = list(learner.model.actor_parameters())
 
     @property
+    def warming_up(self) -> bool:
+        """The next iteration only collects (``teacher_warmup``), the teacher driving every env."""
+        return self.stored < self.learner.cfg.dagger.teacher_warmup * self.batch_size
+
+    @property
     def teacher_share(self) -> float:
         """Probability that the teacher drives a step in the next iteration (``beta``)."""
+        if self.warming_up:
+            return 1.0
         return max(0.0, 1.0 - self.learner.updates / self.learner.cfg.dagger.teacher_iterations)
 
     @property
@@ -132,6 +142,11 @@ class DaggerRunner:
             self.stats.update(reward[c], terminated[c].bool(), truncated[c].bool(), counted_info)
         self.obs = obs
 
+    def _weights(self) -> torch.Tensor:
+        """(A,) what each action's squared error is divided by: its label variance over the dataset."""
+        variance = self.labels[: min(self.stored, self.labels.shape[0])].var(0)
+        return 1.0 / (variance + self.learner.cfg.dagger.teacher_variance_eps)
+
     def _update(self, lr: float) -> tuple[torch.Tensor, torch.Tensor]:
         """The regression at ``lr``; returns its mean loss and the per-action weights (A,) it divided the errors by."""
         learner, cfg, model = self.learner, self.learner.cfg.update, self.learner.model
@@ -140,7 +155,7 @@ class DaggerRunner:
         model.update_normalizers({k: buf[newest] for k, buf in self.buffer.items() if k != "rgb"})
         minibatch = self.batch_size // cfg.num_minibatches
         learner.set_lr(lr)
-        weights = 1.0 / (self.labels[:filled].var(0) + 1e-4)
+        weights = self._weights()
         losses = []
         generator = learner.minibatch_generator
         augmentation = cfg.augmentation
@@ -167,13 +182,16 @@ class DaggerRunner:
         without a holdout)."""
         if self.obs is None:
             self.reset()
-        share, lr = self.teacher_share, self.lr
+        share, lr, warming_up = self.teacher_share, self.lr, self.warming_up
         t0 = time.perf_counter()
         self._collect()
         if self.learner.device.type == "cuda":
             torch.cuda.synchronize(self.learner.device)
         t1 = time.perf_counter()
-        loss, weights = self._update(lr)
+        if warming_up:
+            loss, weights = torch.full((), float("nan"), device=self.learner.device), self._weights()
+        else:
+            loss, weights = self._update(lr)
         horizon = self.learner.cfg.update.horizon
         val_loss = (self.holdout_square_error * weights).sum() / max(horizon * self.held * self.learner.action_dim, 1)
         self.holdout_square_error.zero_()

@@ -170,19 +170,19 @@ PRESETS["ppo-state-cpu"] = {
 PRESETS["paper-pixels-robust"] = {
     "doc": "paper-pixels made robust to what it never saw (issue #31): DAgger from the shipped policy (pass "
     "--init-policy monopick/pretrained/paper-pixels.pt) under the training appearance (light, tints, noise, zoom, "
-    "mount, all mild), with augmentation of the student's images wider than the held-out perturbations (shifts, "
-    "rotations, zooms, brightness, contrast, colour, noise; the expert's labels read the state); the student drives "
-    "from the first iteration, a quarter of the envs stays with the expert and the 131k-pair dataset keeps earlier "
-    "data, at a fifth of paper-pixels' lr so the task is not forgotten; 2048 GPU envs (on 2 CPU cores: "
-    "paper-pixels-robust-cpu)",
+    "mount, all mild), with photometric augmentation of the student's images (brightness, contrast, colour, noise; "
+    "the expert's labels read the state; shifts, rotations and zooms of the image cost the pretrained student its "
+    "precision, benchmarks/RESULTS.md); the first episode only collects, so the loss weights are those of whole "
+    "episodes, and an action the expert holds still weighs like one it uses; then the student drives, a quarter of "
+    "the envs stays with the expert and the dataset keeps earlier data, at a fifth of paper-pixels' lr; 2048 GPU "
+    "envs (on 2 CPU cores: paper-pixels-robust-cpu)",
     "env": {**PRESETS["paper-pixels"]["env"], "appearance": "train"},
     "ppo": {
         **PRESETS["paper-pixels"]["ppo"],
         "teacher_iterations": 1,
+        "teacher_warmup": 19,
+        "teacher_variance_eps": 3e-3,
         "lr": 1e-4,
-        "augment_shift": 3,
-        "augment_rotate_deg": 4.0,
-        "augment_zoom": 0.15,
         "augment_brightness": 0.45,
         "augment_contrast": 0.3,
         "augment_color": 0.35,
