@@ -229,14 +229,14 @@ class DaggerConfig:
     loss on scenes the actor was never trained on) and, when > 0, the success rates count only them"""
     teacher_warmup: int = 0
     """DAgger: iterations that only collect, the teacher driving every env, before the first regression. The loss
-    divides each action's error by that action's label variance over the dataset; over the first steps after a
-    reset the gripper label never changes and its weight is 1e4, which tears a pretrained actor down within a few
-    updates: a fine-tune (``--init-policy``) sets about one episode's worth"""
+    divides each action's error by that action's label variance over the dataset, and over the first steps after a
+    reset the gripper label never changes (its weight is then 1 / teacher_variance_eps): a fine-tune
+    (``--init-policy``) sets about one episode's worth, so that its first fits weigh as whole episodes do"""
     teacher_variance_eps: float = 1e-4
     """DAgger: added to each action's label variance before the loss divides that action's error by it. An action the
-    expert holds constant (roll and pitch in the paper's task) then weighs 1 / eps: 1e4 pulls an actor that meets
-    new images (augmentation, randomised looks) towards exactly 0 there before anything else; about the variance of
-    the expert's used moves (3e-3 at 60 Hz) weighs them alike"""
+    expert holds constant (roll and pitch in the paper's task) weighs 1 / eps, so the default pulls an actor that
+    meets new images (augmentation, randomised looks) towards exactly 0 there before anything else; about the label
+    variance of the moves the expert does make weighs them alike (benchmarks/RESULTS.md, issue #31)"""
     teacher_lr_decay: int = 0
     """DAgger: the lr falls linearly from lr to teacher_lr_final * lr over this many iterations, then stays there
     (0 = constant lr)"""

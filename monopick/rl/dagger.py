@@ -143,7 +143,8 @@ class DaggerRunner:
         self.obs = obs
 
     def _weights(self) -> torch.Tensor:
-        """(A,) what each action's squared error is divided by: its label variance over the dataset."""
+        """(A,) what each action's squared error is multiplied by: 1 / (its label variance over the dataset +
+        ``teacher_variance_eps``)."""
         variance = self.labels[: min(self.stored, self.labels.shape[0])].var(0)
         return 1.0 / (variance + self.learner.cfg.dagger.teacher_variance_eps)
 

@@ -192,7 +192,7 @@ PRESETS["paper-pixels-robust"] = {
 }
 PRESETS["paper-pixels-robust-cpu"] = {
     "doc": "paper-pixels-robust on the CPU: 128 envs, the dataset and minibatches scaled to them, and the plain "
-    "scene (augmentation alone: under the training appearance the student lost every stack within a CPU hour, "
+    "scene (augmentation alone: under the training appearance the student lost every stack within the CPU run, "
     "benchmarks/RESULTS.md)",
     "env": {**PRESETS["paper-pixels-robust"]["env"], "num_envs": 128, "device": "cpu", "appearance": "none"},
     "ppo": {**PRESETS["paper-pixels-robust"]["ppo"], "teacher_buffer": 32768, "num_minibatches": 4},
