@@ -19,6 +19,7 @@ from collections.abc import Callable
 import torch
 
 from benchmarks.common import report
+from monopick.rl.augment import augment_images
 from monopick.rl.config import TrainConfig
 from monopick.training.presets import PRESETS
 
@@ -53,9 +54,6 @@ def main(argv: list[str] | None = None) -> list[dict]:
     generator = torch.Generator(device=device).manual_seed(0)
     shape = (args.batch_size, args.channels, args.image_size, args.image_size)
     images = torch.randint(0, 256, shape, generator=generator, device=device, dtype=torch.uint8)
-
-    from monopick.rl.augment import augment_images
-
     versions = {"this checkout": augment_images}
     if args.baseline:
         versions[f"baseline ({args.baseline})"] = load_augment(args.baseline)  # reads the same fields of ``aug``
