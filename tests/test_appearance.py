@@ -145,6 +145,33 @@ def test_env_draws_per_world_seeded_and_anew_at_each_reset():
             EnvConfig(**bad).validate()
 
 
+def test_a_strength_scales_every_aspect_from_the_plain_scene_and_zero_renders_it_plain(rng):
+    seed = int(rng.integers(999))
+    cfg = EnvConfig(num_envs=N, device="cpu", image_size=32, seed=seed, appearance="train")
+    full, part, none = PickPlaceEnv(cfg), PickPlaceEnv(cfg), PickPlaceEnv(cfg)
+    k = float(rng.uniform(0.2, 0.8))
+    part.set_appearance_strength(k)
+    none.set_appearance_strength(0.0)
+    first = [env.reset()["rgb"].to(torch.int32) for env in (full, part, none)]
+    plain = PickPlaceEnv(EnvConfig(num_envs=N, device="cpu", image_size=32, seed=seed)).reset()["rgb"]
+    assert off_fraction(first[2], plain.to(torch.int32)) == 0.0
+    assert off_fraction(first[0], plain.to(torch.int32)) > 0.01
+    f, p = full.appearance.tensors, part.appearance.tensors
+    for name, neutral in (("zoom", 1.0), ("light_scale", 1.0), ("slot_tint", 1.0), ("noise", 0.0)):
+        assert torch.allclose(p[name] - neutral, k * (f[name] - neutral), atol=1e-6), name
+    assert torch.allclose(p["mount"][:, :3], k * f["mount"][:, :3], atol=1e-7)  # the offset
+    angle = lambda q: 2.0 * torch.atan2(q[:, 3:6].norm(dim=1), q[:, 6])  # noqa: E731
+    assert torch.allclose(angle(p["mount"]), k * angle(f["mount"]), atol=1e-5)
+    base = full.appearance.base_to_light
+    turned = lambda v: torch.arccos((v @ base / base.norm()).clamp(-1, 1))  # noqa: E731
+    assert (turned(p["to_light"]) < turned(f["to_light"])).all() and (turned(p["to_light"]) > 0).all()
+    for bad in (-0.1, 1.5):
+        with pytest.raises(ValueError, match="strength"):
+            full.set_appearance_strength(bad)
+    with pytest.raises(ValueError, match="appearance is 'none'"):
+        PickPlaceEnv(EnvConfig(num_envs=1, device="cpu", image_size=16)).set_appearance_strength(0.5)
+
+
 def test_a_loaded_state_renders_what_the_unbroken_run_renders(tmp_path, rng):
     """Save mid-run (after resets, a re-seeding and renders), then replay the same actions in a fresh env loaded
     from the saved file: the same images and observations step for step, across episode resets (so across new

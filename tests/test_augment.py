@@ -68,21 +68,48 @@ def test_each_transform_does_what_its_setting_says(rng):
     assert angle.max() > math.radians(5)
 
 
-def test_a_shift_alone_is_a_crop_of_the_edge_padded_image_per_sample(rng):
-    """DrQ's random shift: each output is exactly one of the (2s + 1)^2 crops of its image padded with its edge
-    pixels, and the offsets differ between images."""
-    b, s = 12, 2
-    x = torch.as_tensor(rng.integers(0, 256, size=(b, 6, 9, 11)), dtype=torch.uint8)
+def test_a_shift_alone_moves_each_image_by_its_own_offset_of_at_most_the_setting_along_each_axis(rng):
+    """A dot, shifted: its mass stays, it covers at most 2 x 2 pixels (one bilinear resampling, no blur beyond it),
+    its centroid moves by an offset within +-shift per axis, and the offsets spread over that range, sub-pixel."""
+    b, size = 256, 21
+    s = float(rng.uniform(1.5, 4.0))
+    dot = torch.zeros(b, 3, size, size)
+    dot[:, :, 10, 10] = 200.0
     generator = torch.Generator().manual_seed(int(rng.integers(1 << 31)))
-    shifted = augment_images(x, Augmentation(shift=s), generator)
-    padded = torch.nn.functional.pad(x.float(), (s, s, s, s), mode="replicate").to(torch.uint8)
-    offsets = []
-    for i in range(b):
-        found = [(dy, dx) for dy in range(2 * s + 1) for dx in range(2 * s + 1)
-                 if torch.equal(shifted[i], padded[i, :, dy : dy + 9, dx : dx + 11])]  # fmt: skip
-        assert len(found) == 1, (i, found)
-        offsets.append(found[0])
-    assert len(set(offsets)) > 1
+    shifted = augment_images(dot, Augmentation(shift=s), generator)
+    assert torch.allclose(shifted.sum(dim=(2, 3)), torch.full((b, 3), 200.0), atol=1e-3)
+    assert int((shifted[:, 0] > 1e-3).flatten(1).sum(1).max()) <= 4
+    rows, cols = torch.meshgrid(torch.arange(size * 1.0), torch.arange(size * 1.0), indexing="ij")
+    weight = shifted[:, 0] / 200.0
+    offsets = torch.stack([(weight * rows).sum(dim=(1, 2)) - 10, (weight * cols).sum(dim=(1, 2)) - 10], 1)
+    assert float(offsets.abs().max()) <= s + 1e-4
+    assert torch.allclose(offsets.std(0), torch.full((2,), s / math.sqrt(3.0)), rtol=0.2)  # uniform in [-s, s]
+    assert float((offsets - offsets.round()).abs().max()) > 0.1  # not only whole pixels
+    assert torch.allclose(shifted[:, 0], shifted[:, 2])  # one offset per image, every channel alike
+
+
+def test_a_share_augments_that_part_of_the_batch_and_copies_the_rest(rng):
+    x = images(rng, "cpu", b=20)
+    before = x.clone()
+    generator = torch.Generator().manual_seed(int(rng.integers(1 << 31)))
+    share = float(rng.choice([0.25, 0.5, 0.75]))
+    out = augment_images(x, Augmentation(shift=2, brightness=0.3, noise=4.0, share=share), generator)
+    count = round(share * 20)
+    assert torch.equal(out[count:], x[count:]) and out.data_ptr() != x.data_ptr()
+    assert ((out[:count].float() - x[:count].float()).abs().flatten(1).mean(1) > 1.0).all()
+    assert torch.equal(x, before)
+    assert augment_images(x, Augmentation(share=0.5), generator) is x  # no strength: nothing to do
+    with pytest.raises(ConfigError, match="augment_share"):
+        UpdateConfig(augment_share=0.0)
+
+
+def test_the_widening_schedule_scales_the_geometry_alone():
+    full = Augmentation(shift=3, rotate_deg=4.0, zoom=0.15, brightness=0.4, contrast=0.3, color=0.2, noise=9.0)
+    half = full.with_geometry_scaled(0.5)
+    assert (half.shift, half.rotate_deg, half.zoom) == (1.5, 2.0, 0.075)
+    assert (half.brightness, half.contrast, half.color, half.noise) == (0.4, 0.3, 0.2, 9.0)
+    assert full.with_geometry_scaled(1.0) == full
+    assert not Augmentation(shift=2, zoom=0.1).with_geometry_scaled(0.0).active
 
 
 def test_colour_gains_are_the_same_for_every_stacked_frame(rng):

@@ -187,3 +187,54 @@ def test_a_dagger_run_resumes_exactly(tmp_path):
     assert all(torch.equal(a["learner"]["model"][k], b["learner"]["model"][k]) for k in a["learner"]["model"])
     assert torch.equal(a["dagger"]["labels"], b["dagger"]["labels"])
     assert a["dagger"]["stored"] == b["dagger"]["stored"] == 64
+
+
+class StackingEnv(CountingEnv):
+    """Every episode lasts one step and stacks when ``self.stacks`` says; an appearance whose strength it records."""
+
+    appearance = "drawn per world"  # the runner only asks whether the env has one
+
+    def __init__(self, num_envs: int, seed: int) -> None:
+        super().__init__(num_envs, seed)
+        self.stacks, self.strengths = True, []
+
+    def set_appearance_strength(self, strength: float) -> None:
+        self.strengths.append(strength)
+
+    def step(self, actions: torch.Tensor):
+        obs, reward, done, _, _ = super().step(actions)
+        flag = torch.full((self.num_envs,), self.stacks)
+        info = {"grasped": flag, "lifted_aligned": flag, "stacked": flag}
+        return obs, reward, torch.ones_like(done), done, info
+
+
+def test_the_widening_schedule_follows_the_students_stack_rate_and_resumes(rng):
+    step = float(rng.choice([0.1, 0.25]))
+    cfg = TrainConfig.from_flat(dict(
+        obs_mode="state", teacher="expert", horizon=3, teacher_buffer=96, num_minibatches=1, teacher_iterations=1,
+        teacher_warmup=1, teacher_holdout=0.25, teacher_widen_at=0.8, teacher_widen_step=step,
+        seed=int(rng.integers(1000)),
+    ))  # fmt: skip
+    env = StackingEnv(8, seed=int(rng.integers(1000)))
+    teacher = linear_teacher(torch.randn(STATE_DIM, ACTIONS))
+    runner = DaggerRunner(env, Learner(cfg, action_dim=ACTIONS, state_dim=STATE_DIM), teacher)
+    assert runner.widening == 0.0 and env.strengths == [0.0]  # the appearance starts plain
+    widths = [runner.train_iteration()["widening"] for _ in range(4)]  # warm-up (teacher drives: no widening)
+    assert widths == pytest.approx([0.0, 0.0, step, 2 * step])
+    assert env.strengths[-1] == pytest.approx(3 * step)
+    saved = copy.deepcopy(runner.state_dict())
+    env.stacks = False  # the student stops stacking: the recent rate falls below 0.8 at once, and it narrows
+    falling = [runner.train_iteration()["widening"] for _ in range(6)]
+    assert falling == pytest.approx([max(3 - i, 0) * step for i in range(6)])
+    again = DaggerRunner(env, Learner(cfg, action_dim=ACTIONS, state_dim=STATE_DIM), teacher)
+    again.load_state_dict(saved)
+    assert again.widening == pytest.approx(3 * step) and env.strengths[-1] == pytest.approx(3 * step)
+    assert torch.equal(again._recent, saved["recent_episodes"])
+    full = DaggerRunner(StackingEnv(8, 0), Learner(TrainConfig.from_flat(dict(
+        obs_mode="state", teacher="expert", horizon=3, teacher_buffer=96, num_minibatches=1)),
+        action_dim=ACTIONS, state_dim=STATE_DIM), teacher)  # fmt: skip
+    assert full.widening == 1.0 and full.env.strengths == []  # no schedule: full ranges, the env's own
+    with pytest.raises(ConfigError, match="teacher_widen_at"):
+        TrainConfig.from_flat(dict(obs_mode="state", teacher_widen_at=0.5))
+    with pytest.raises(ConfigError, match="teacher_widen_step"):
+        DaggerConfig(teacher_widen_step=0.0)

@@ -37,6 +37,9 @@ class Appearance:
         self, camera: RayCastCamera, spec: Perturbation, num_envs: int, seed: int, device: torch.device
     ) -> None:
         self.spec, self.n, self.device = spec, num_envs, device
+        self.strength = 1.0
+        """Share (0..1) of each drawn aspect's departure from the plain scene that the next draws keep (a widening
+        schedule sets it; 0 draws the plain look, 1 the spec's ranges)."""
         self.generator = torch.Generator(device=device)
         self.reseed(seed)
         self.look = camera.plain_look()
@@ -71,33 +74,36 @@ class Appearance:
         return v / v.norm(dim=1, keepdim=True).clamp_min(1e-9)
 
     def draw(self, worlds: torch.Tensor) -> None:
-        """Draw new values for the worlds in ``worlds`` bool (N,) (the others keep theirs)."""
-        s, n, t = self.spec, self.n, self.tensors
+        """Draw new values for the worlds in ``worlds`` bool (N,) (the others keep theirs), each aspect's departure
+        from the plain look scaled by :attr:`strength` (the same random numbers are drawn at any strength)."""
+        s, n, t, k = self.spec, self.n, self.tensors, self.strength
         new: dict[str, torch.Tensor] = {}
         if "to_light" in t:
             if s.light_elevation_deg is not None:
                 elevation = torch.deg2rad(self._uniform(s.light_elevation_deg, n))
                 azimuth = 2.0 * math.pi * torch.rand(n, generator=self.generator, device=self.device)
-                new["to_light"] = torch.stack((elevation.cos() * azimuth.cos(), elevation.cos() * azimuth.sin(),
-                                               elevation.sin()), dim=1)  # fmt: skip
+                drawn = torch.stack((elevation.cos() * azimuth.cos(), elevation.cos() * azimuth.sin(),
+                                     elevation.sin()), dim=1)  # fmt: skip
+                between = self.base_to_light + k * (drawn - self.base_to_light)
+                new["to_light"] = between / between.norm(dim=1, keepdim=True).clamp_min(1e-9)
             else:
                 new["to_light"] = self.base_to_light.expand(n, 3)
             scale = self._uniform(s.light_scale, n) if s.light_scale is not None else torch.ones(n, device=self.device)
-            new["light_scale"] = scale
+            new["light_scale"] = 1.0 + k * (scale - 1.0)
         if "zoom" in t:
-            new["zoom"] = 1.0 + self._sign(n) * self._uniform(s.zoom, n)
+            new["zoom"] = 1.0 + k * self._sign(n) * self._uniform(s.zoom, n)
         if "mount" in t:
-            offset = self._direction(n) * self._uniform(s.mount_offset_m or (0.0, 0.0), n)[:, None]
-            half = 0.5 * torch.deg2rad(self._uniform(s.mount_angle_deg or (0.0, 0.0), n))
+            offset = k * self._direction(n) * self._uniform(s.mount_offset_m or (0.0, 0.0), n)[:, None]
+            half = 0.5 * k * torch.deg2rad(self._uniform(s.mount_angle_deg or (0.0, 0.0), n))
             quat = torch.cat((self._direction(n) * half.sin()[:, None], half.cos()[:, None]), dim=1)
             new["mount"] = torch.cat((offset, quat), dim=1)
         if "noise" in t:
-            new["noise"] = self._uniform(s.noise, n)
+            new["noise"] = k * self._uniform(s.noise, n)
         for name, value in new.items():
             t[name].copy_(torch.where(worlds[:, None] if t[name].ndim == 2 else worlds, value.to(self.device), t[name]))
         if "slot_tint" in t:
             slots = len(self.slot_world)
-            tint = 1.0 + self._sign(slots, 3) * self._uniform(s.tint, slots, 3)
+            tint = 1.0 + k * self._sign(slots, 3) * self._uniform(s.tint, slots, 3)
             t["slot_tint"].copy_(torch.where(worlds[self.slot_world][:, None], tint, t["slot_tint"]))
 
     def next_frame(self) -> None:

@@ -1,19 +1,22 @@
 """Image augmentation for the pixel policy's updates (DrQ / RAD style), applied to the learner's minibatch images
 only, on their device: the labels (DAgger's teacher reads the state) and the stored rollout stay as they were.
 
-:func:`augment_images` draws, per image: a shift of up to ``shift`` pixels (replicate padding), a rotation of up to
-``rotate_deg`` about the image centre and a zoom in ``[1 - zoom, 1 + zoom]`` (one bilinear resampling for both),
-a brightness gain in ``[1 - brightness, 1 + brightness]``, a contrast about the image mean in
-``[1 - contrast, 1 + contrast]``, a gain per colour channel in ``[1 - color, 1 + color]`` (the same for each stacked
-frame), and Gaussian pixel noise of standard deviation ``noise`` (in grey levels of 255), independent per frame.
-Every strength 0 returns the images unchanged. The geometric transforms are one bilinear resampling and the
-photometric ones one affine map per channel: on a CPU this is most of a DAgger update's time.
+:func:`augment_images` draws, per image: a shift of up to ``shift`` pixels along each axis (uniform, sub-pixel;
+edges replicated), a rotation of up to ``rotate_deg`` about the image centre and a zoom in ``[1 - zoom, 1 + zoom]``
+(one bilinear resampling for the three), a brightness gain in ``[1 - brightness, 1 + brightness]``, a contrast about
+the image mean in ``[1 - contrast, 1 + contrast]``, a gain per colour channel in ``[1 - color, 1 + color]`` (the
+same for each stacked frame), and Gaussian pixel noise of standard deviation ``noise`` (in grey levels of 255),
+independent per frame. With ``share`` < 1 only the first ``round(share * B)`` images are augmented and the others
+copied as they are (a minibatch drawn at random makes them a random subset): a fine-tuned student keeps seeing the
+plain images it was precise on beside the augmented ones. Every strength 0 returns the images unchanged. The
+geometric transforms are one bilinear resampling and the photometric ones one affine map per channel: on a CPU
+this is most of a DAgger update's time.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import torch
 from torch import nn
@@ -23,17 +26,24 @@ from torch import nn
 class Augmentation:
     """Strengths of each augmentation (module doc); 0 turns one off."""
 
-    shift: int = 0
+    shift: float = 0.0
     rotate_deg: float = 0.0
     zoom: float = 0.0
     brightness: float = 0.0
     contrast: float = 0.0
     color: float = 0.0
     noise: float = 0.0
+    share: float = 1.0
+    """Share of a batch's images augmented (module doc), in (0, 1]."""
 
     @property
     def active(self) -> bool:
-        return any(getattr(self, name) for name in self.__dataclass_fields__)
+        return any(getattr(self, name) for name in self.__dataclass_fields__ if name != "share")
+
+    def with_geometry_scaled(self, scale: float) -> Augmentation:
+        """The same with shift, rotation and zoom at ``scale`` (0..1) of their strengths (DAgger's widening
+        schedule); the photometric ones unchanged."""
+        return replace(self, shift=self.shift * scale, rotate_deg=self.rotate_deg * scale, zoom=self.zoom * scale)
 
 
 def _uniform(b: int, half_width: float, like: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
@@ -42,13 +52,13 @@ def _uniform(b: int, half_width: float, like: torch.Tensor, generator: torch.Gen
 
 
 def _resample(images: torch.Tensor, aug: Augmentation, generator: torch.Generator) -> torch.Tensor:
-    """Shift, rotation and zoom of float ``images`` (B, C, H, W) in one bilinear resampling, edges replicated: an
-    integer shift alone lands on pixel centres, so it copies pixels exactly (DrQ's padded random crop)."""
+    """Shift, rotation and zoom of float ``images`` (B, C, H, W) in one bilinear resampling, edges replicated (a
+    camera turned a little on its mount sees about this; DrQ's padded random crop is the whole-pixel shift)."""
     b, _, h, w = images.shape
     device = images.device
     angle = math.radians(aug.rotate_deg) * (2.0 * torch.rand(b, generator=generator, device=device) - 1.0)
     scale = 1.0 / _uniform(b, aug.zoom, images, generator)  # sampling a smaller area enlarges the content
-    shift = torch.randint(-aug.shift, aug.shift + 1, (2, b), generator=generator, device=device).float()
+    shift = aug.shift * (2.0 * torch.rand(2, b, generator=generator, device=device) - 1.0)
     cos, sin = torch.cos(angle) * scale, torch.sin(angle) * scale
     # affine_grid's coordinates span [-1, 1] over the image: one pixel is 2 / W across, 2 / H down
     row_x = torch.stack([cos, -sin, 2.0 * shift[1] / w], -1)
@@ -74,6 +84,12 @@ def augment_images(images: torch.Tensor, aug: Augmentation, generator: torch.Gen
     """``images`` (B, C, H, W), uint8 or float in [0, 255], augmented per image (module doc); same dtype out."""
     if not aug.active:
         return images
+    if aug.share < 1.0:
+        count = round(aug.share * images.shape[0])
+        out = images.clone()
+        if count:
+            out[:count] = augment_images(images[:count], replace(aug, share=1.0), generator)
+        return out
     b, channels = images.shape[:2]
     if aug.shift > 0 or aug.rotate_deg > 0 or aug.zoom > 0:
         out = _resample(images.float(), aug, generator)

@@ -101,8 +101,9 @@ class UpdateConfig:
     """initial Adam learning rate"""
     max_grad_norm: float = 1.0
     """clip the global gradient norm to this value (<= 0 disables)"""
-    augment_shift: int = 0
-    """pixels mode: in the update, shift each image by up to this many pixels (replicate padding; 0 = off)"""
+    augment_shift: float = 0.0
+    """pixels mode: in the update, shift each image by up to this many pixels along each axis (sub-pixel, edges
+    replicated; 0 = off)"""
     augment_rotate_deg: float = 0.0
     """pixels mode: ... rotate each image by up to this many degrees about its centre (0 = off)"""
     augment_zoom: float = 0.0
@@ -115,6 +116,9 @@ class UpdateConfig:
     """pixels mode: ... scale each colour channel by its own factor in [1 - this, 1 + this] (0 = off)"""
     augment_noise: float = 0.0
     """pixels mode: ... add Gaussian noise of this standard deviation, in grey levels of 255 (0 = off)"""
+    augment_share: float = 1.0
+    """pixels mode: the share of each minibatch's images that are augmented, in (0, 1]; the others are fitted as
+    rendered"""
 
     def __post_init__(self) -> None:
         for name in ("horizon", "mini_epochs", "num_minibatches"):
@@ -124,6 +128,7 @@ class UpdateConfig:
         for name in ("augment_rotate_deg", "augment_zoom", "augment_brightness", "augment_contrast", "augment_color",
                      "augment_noise"):  # fmt: skip
             _require(getattr(self, name) >= 0, f"{name} must be >= 0, got {getattr(self, name)}")
+        _require(0.0 < self.augment_share <= 1.0, f"augment_share must be in (0, 1], got {self.augment_share}")
         for name in ("augment_zoom", "augment_brightness", "augment_contrast", "augment_color"):
             _require(
                 getattr(self, name) < 1, f"{name} must be < 1 (a factor in [1 - it, 1 + it]), got {getattr(self, name)}"
@@ -138,7 +143,7 @@ class UpdateConfig:
         return Augmentation(
             shift=self.augment_shift, rotate_deg=self.augment_rotate_deg, zoom=self.augment_zoom,
             brightness=self.augment_brightness, contrast=self.augment_contrast, color=self.augment_color,
-            noise=self.augment_noise,
+            noise=self.augment_noise, share=self.augment_share,
         )  # fmt: skip
 
 
@@ -237,6 +242,15 @@ class DaggerConfig:
     expert holds constant (roll and pitch in the paper's task) weighs 1 / eps, so the default pulls an actor that
     meets new images (augmentation, randomised looks) towards exactly 0 there before anything else; about the label
     variance of the moves the expert does make weighs them alike (benchmarks/RESULTS.md, issue #31)"""
+    teacher_widen_at: float = 0.0
+    """DAgger: a schedule for what the student sees, > 0 to use it: the geometric augmentation (augment_shift,
+    augment_rotate_deg, augment_zoom) and the env's appearance draws (EnvConfig.appearance) start at none of
+    their ranges and widen by teacher_widen_step of them after each fit at which the student's stack rate (the
+    held-out envs' with a holdout; over the episodes of about the last 10 iterations) is at least this, and
+    narrow by teacher_widen_step when it is below. 0: full strength from the start. The photometric augmentation
+    is not scheduled"""
+    teacher_widen_step: float = 0.02
+    """DAgger: the share of the full ranges one iteration of teacher_widen_at's schedule adds or removes, in (0, 1]"""
     teacher_lr_decay: int = 0
     """DAgger: the lr falls linearly from lr to teacher_lr_final * lr over this many iterations, then stays there
     (0 = constant lr)"""
@@ -249,6 +263,9 @@ class DaggerConfig:
             _require(0.0 <= getattr(self, name) < 1.0, f"{name} must be in [0, 1), got {getattr(self, name)}")
         _require(self.teacher_variance_eps > 0, f"teacher_variance_eps must be > 0, got {self.teacher_variance_eps}")
         _require(self.teacher_warmup >= 0, f"teacher_warmup must be >= 0 iterations, got {self.teacher_warmup}")
+        widen_at, widen_step = self.teacher_widen_at, self.teacher_widen_step
+        _require(0.0 <= widen_at <= 1.0, f"teacher_widen_at must be a stack rate in [0, 1], got {widen_at}")
+        _require(0.0 < widen_step <= 1.0, f"teacher_widen_step must be in (0, 1], got {widen_step}")
         _require(self.teacher_lr_decay >= 0, f"teacher_lr_decay must be >= 0 iterations, got {self.teacher_lr_decay}")
         _require(0.0 < self.teacher_lr_final <= 1.0, f"teacher_lr_final must be in (0, 1], got {self.teacher_lr_final}")
 
@@ -279,6 +296,10 @@ class TrainConfig:
         _require(
             self.starts.expert_starts == 0 or self.dagger.teacher == "none",
             "expert_starts is a PPO curriculum: it cannot be combined with teacher='expert' (DAgger)",
+        )
+        _require(
+            self.dagger.teacher_widen_at == 0 or self.dagger.teacher == "expert",
+            "teacher_widen_at is DAgger's schedule: it needs teacher='expert'",
         )
 
     def batch_size(self, num_envs: int) -> int:

@@ -16,6 +16,13 @@ what the paper allows (RGB + CPE; the teacher is not deployed, like an asymmetri
    number's variance over the dataset plus ``teacher_variance_eps``: the gripper command (+-1) would otherwise drown
    the small pose deltas that decide whether the fingers end up around the cube.
 
+With ``teacher_widen_at``, what the student sees widens as it keeps up: the geometric augmentation (shift,
+rotation, zoom of its images) and the env's appearance draws start at none of their ranges; after each fit at
+which the student's recent stack rate is at least ``teacher_widen_at`` they grow by ``teacher_widen_step`` of the
+full ranges, and shrink by as much when it is below (a student that has to relearn where the cube sits in a moved
+image stops stacking for a while: the schedule waits for it, and backs off, instead of tearing the pretrained
+policy down at once).
+
 With ``teacher_warmup``, the first iterations only collect (the teacher drives every env, the held-out ones
 too), so that the loss weights of step 3 are the label variances of whole episodes, not of the start pose's.
 
@@ -90,6 +97,10 @@ class DaggerRunner:
         self.obs: Obs | None = None
         self.env_steps = 0
         self._params = list(learner.model.actor_parameters())
+        self.widening = 0.0 if cfg.teacher_widen_at > 0 else 1.0
+        """Share (0..1) of the scheduled ranges (geometric augmentation, the env's appearance) in use."""
+        self._recent = torch.zeros(2, dtype=torch.float64)  # stacks, episodes; decayed by 0.9 per iteration
+        self._apply_widening()
 
     @property
     def warming_up(self) -> bool:
@@ -114,6 +125,24 @@ class DaggerRunner:
 
     def reset(self) -> None:
         self.obs = self.env.reset()
+
+    def _apply_widening(self) -> None:
+        if self.learner.cfg.dagger.teacher_widen_at > 0 and getattr(self.env, "appearance", None) is not None:
+            self.env.set_appearance_strength(self.widening)
+
+    def _widen(self, episodes: float, stack_rate: float) -> None:
+        """One step of the widening schedule from this iteration's counted episodes (summed over the ranks, so
+        that every rank widens alike)."""
+        cfg = self.learner.cfg.dagger
+        counts = [stack_rate * episodes if episodes else 0.0, episodes]
+        counts = distributed.all_reduce_sum_(torch.tensor(counts, dtype=torch.float64, device=self.learner.device))
+        self._recent = 0.9 * self._recent + counts.cpu()
+        if self._recent[1] < 1.0:  # no episode has ended yet
+            return
+        keeps_up = float(self._recent[0] / self._recent[1]) >= cfg.teacher_widen_at
+        step = cfg.teacher_widen_step if keeps_up else -cfg.teacher_widen_step
+        self.widening = min(max(self.widening + step, 0.0), 1.0)
+        self._apply_widening()
 
     def _store(self, obs: Obs, labels: torch.Tensor) -> None:
         n = labels.shape[0]
@@ -159,7 +188,7 @@ class DaggerRunner:
         weights = self._weights()
         losses = []
         generator = learner.minibatch_generator
-        augmentation = cfg.augmentation
+        augmentation = cfg.augmentation.with_geometry_scaled(self.widening)
         for _ in range(cfg.mini_epochs * cfg.num_minibatches):
             index = torch.randint(filled, (minibatch,), generator=generator, device=learner.device)
             obs = {k: buf[index] for k, buf in self.buffer.items()}
@@ -202,7 +231,11 @@ class DaggerRunner:
         self.env_steps += steps
         out = {"actor_loss": loss, "lr": lr, "teacher_share": share, "env_steps": float(self.env_steps)}
         out["val_loss"] = val_loss if self.held else float("nan")
-        out.update({f"episode/{k}": v for k, v in self.stats.pop().items()})
+        out["widening"] = self.widening  # the share this iteration's fit used
+        episode = self.stats.pop()
+        out.update({f"episode/{k}": v for k, v in episode.items()})
+        if self.learner.cfg.dagger.teacher_widen_at > 0 and not warming_up:
+            self._widen(episode["episodes"], episode["stacked_rate"])
         out["time/collect_s"] = t1 - t0
         out["time/update_s"] = t2 - t1
         out["time/steps_per_s"] = steps / max(t2 - t0, 1e-9)
@@ -218,6 +251,8 @@ class DaggerRunner:
             "control_generator": self.control_generator.get_state(),
             "stats": self.stats.state_dict(),
             "teacher": self.teacher.state_dict() if hasattr(self.teacher, "state_dict") else None,
+            "widening": self.widening,
+            "recent_episodes": self._recent.clone(),
         }
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
@@ -232,3 +267,7 @@ class DaggerRunner:
         self.stats.load_state_dict(state["stats"])
         if state["teacher"] is not None:
             self.teacher.load_state_dict(state["teacher"])
+        if "widening" in state:  # saved before the schedule existed: as __init__ set it
+            self.widening = float(state["widening"])
+            self._recent = torch.as_tensor(state["recent_episodes"], dtype=torch.float64).clone()
+            self._apply_widening()

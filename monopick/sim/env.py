@@ -313,6 +313,16 @@ class PickPlaceEnv:
         look = self.appearance.look
         self.camera.render(self.state, self._camera_poses, views["obs.rgb"], views.get("obs.depth"), look=look)
 
+    def set_appearance_strength(self, strength: float) -> None:
+        """Scale the appearance's draws from the next episode starts on: ``strength`` in [0, 1] of each aspect's
+        departure from the plain scene (0 renders it plain, 1 ``EnvConfig.appearance``'s ranges, the default); a
+        widening schedule sets it (``DaggerConfig.teacher_widen_at``)."""
+        if self.appearance is None:
+            raise ValueError("EnvConfig.appearance is 'none': there is no appearance to scale")
+        if not 0.0 <= strength <= 1.0:
+            raise ValueError(f"appearance strength must be in [0, 1], got {strength}")
+        self.appearance.strength = float(strength)
+
     # ----------------------------------------------------------------------------------------------------------
     # checkpoints
 

@@ -62,8 +62,8 @@ def _curve(steps: list[float], columns: dict[str, list[float]], name: str, windo
 def plot_run(folder: Path) -> list[Path]:
     """Reward and actor / critic loss over training (the paper's Figures 5 and 6): ``reward.png``, ``losses.png``.
 
-    A DAgger run has no critic loss: its right panel shows its schedules, the teacher's share of control and the
-    learning rate as a fraction of its first value.
+    A DAgger run has no critic loss: its right panel shows its schedules, the teacher's share of control, the
+    learning rate as a fraction of its first value and, with ``teacher_widen_at``, the widening.
     """
     plt = pyplot()
     steps, columns = read_metrics(folder)
@@ -106,6 +106,9 @@ def plot_run(folder: Path) -> list[Path]:
             lr = _column(steps, columns, "lr")
             if lr and math.isfinite(lr[0]) and lr[0] > 0:
                 ax.plot(steps, [v / lr[0] for v in lr], label="lr / first lr")
+            widening = _column(steps, columns, "widening")
+            if any(math.isfinite(v) and v < 1.0 for v in widening):
+                ax.plot(steps, widening, label="widening")
             ax.legend(fontsize=8)
         ax.set_title(title)
         ax.set_xlabel("env steps")

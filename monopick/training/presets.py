@@ -170,31 +170,48 @@ PRESETS["ppo-state-cpu"] = {
 PRESETS["paper-pixels-robust"] = {
     "doc": "paper-pixels made robust to what it never saw (issue #31): DAgger from the shipped policy (pass "
     "--init-policy monopick/pretrained/paper-pixels.pt) under the training appearance (light, tints, noise, zoom, "
-    "mount, all mild), with photometric augmentation of the student's images (brightness, contrast, colour, noise; "
-    "the expert's labels read the state; shifts, rotations and zooms of the image cost the pretrained student its "
-    "precision, benchmarks/RESULTS.md); the first episode only collects, so the loss weights are those of whole "
-    "episodes, and an action the expert holds still weighs like one it uses; then the student drives, a quarter of "
-    "the envs stays with the expert and the dataset keeps earlier data, at a fifth of paper-pixels' lr; 2048 GPU "
-    "envs (on 2 CPU cores: paper-pixels-robust-cpu)",
+    "mount), with photometric augmentation (brightness, contrast, colour, noise) and shifts, rotations and zooms of "
+    "half of each minibatch's images (the expert's labels read the state); the geometric augmentation and the "
+    "appearance widen from none as the held-out student keeps stacking (teacher_widen_at: at full strength from "
+    "the start they tore the pretrained student down, benchmarks/RESULTS.md); the first episode only collects, so "
+    "the loss weights are those of whole episodes, and an action the expert holds still weighs like one it uses; "
+    "then the student drives, a quarter of the envs stays with the expert and the dataset keeps earlier data, at a "
+    "fifth of paper-pixels' lr; 2048 GPU envs (on 2 CPU cores: paper-pixels-robust-cpu)",
     "env": {**PRESETS["paper-pixels"]["env"], "appearance": "train"},
     "ppo": {
         **PRESETS["paper-pixels"]["ppo"],
         "teacher_iterations": 1,
         "teacher_warmup": 19,
         "teacher_variance_eps": 3e-3,
+        "teacher_widen_at": 0.85,
+        "teacher_widen_step": 0.005,
         "lr": 1e-4,
+        "augment_shift": 3.0,
+        "augment_rotate_deg": 4.0,
+        "augment_zoom": 0.15,
         "augment_brightness": 0.45,
         "augment_contrast": 0.3,
         "augment_color": 0.35,
         "augment_noise": 10.0,
+        "augment_share": 0.5,
     },
-    "iterations": 300,
+    "iterations": 600,
 }
 PRESETS["paper-pixels-robust-cpu"] = {
-    "doc": "paper-pixels-robust on the CPU: 128 envs, the dataset and minibatches scaled to them, and the plain "
-    "scene (augmentation alone: under the training appearance the student lost every stack within the CPU run, "
+    "doc": "paper-pixels-robust on the CPU: 128 envs, the dataset and minibatches scaled to them, the plain scene and "
+    "photometric augmentation of every image only (under the training appearance the student lost every stack "
+    "within the CPU run, and the widened geometric augmentation cost more plain stacks than it bought, "
     "benchmarks/RESULTS.md)",
     "env": {**PRESETS["paper-pixels-robust"]["env"], "num_envs": 128, "device": "cpu", "appearance": "none"},
-    "ppo": {**PRESETS["paper-pixels-robust"]["ppo"], "teacher_buffer": 32768, "num_minibatches": 4},
+    "ppo": {
+        **PRESETS["paper-pixels-robust"]["ppo"],
+        "teacher_buffer": 32768,
+        "num_minibatches": 4,
+        "augment_shift": 0.0,
+        "augment_rotate_deg": 0.0,
+        "augment_zoom": 0.0,
+        "augment_share": 1.0,
+        "teacher_widen_at": 0.0,
+    },
     "iterations": 600,
 }

@@ -1,7 +1,8 @@
 """The run's metrics log: ``metrics.csv`` with fixed columns, and the same scalars for TensorBoard when it is
 installed. One row per training iteration; per-episode columns are means over the episodes that ended in it
 (``episodes`` says how many), those that began with the cube in the gripper apart (``grasped_start_*``, and at
-the stack pose ``stack_start_*``); ``collect_s`` / ``update_s`` [s] split the iteration's time between the env
+the stack pose ``stack_start_*``); ``widening`` is the share of DAgger's scheduled ranges in use
+(``DaggerConfig.teacher_widen_at``); ``collect_s`` / ``update_s`` [s] split the iteration's time between the env
 steps (with the actor's and teacher's forward passes) and the learner's update, on rank 0."""
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ CSV_COLUMNS = (
     "iteration", "env_steps", "wall_s", "steps_per_s", "collect_s", "update_s", "episodes", "episode_reward",
     "episode_length", "grasp_rate", "lift_align_rate", "stack_rate", "r_dis", "r_lif", "r_ali", "r_sta",
     "actor_loss", "critic_loss", "kl", "clip_fraction", "entropy", "lr", "teacher_share", "val_loss",
-    "physics_resets", "nonfinite_actions", "solver_overflow_worlds",
+    "widening", "physics_resets", "nonfinite_actions", "solver_overflow_worlds",
     "grasped_start_lift_align_rate", "grasped_start_stack_rate", "stack_start_stack_rate",
 )  # fmt: skip
 FROM_RUNNER = {
