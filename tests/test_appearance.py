@@ -3,7 +3,9 @@ without it, the held-out ranges outside the training ones, and the draws seeded,
 state."""
 
 import math
+import os
 
+import numpy as np
 import pytest
 import torch
 import warp as wp
@@ -18,7 +20,9 @@ N, SIZE = 3, 48
 
 @pytest.fixture(scope="module")
 def scene():
-    env = PickPlaceEnv(EnvConfig(num_envs=N, device="cpu", image_size=SIZE, seed=int(torch.randint(0, 999, ()))))
+    seed = int(os.environ.get("MONOPICK_TEST_SEED", np.random.SeedSequence().entropy % 2**32)) % 999
+    print(f"scene seed {seed} (the rng's seed modulo 999; MONOPICK_TEST_SEED replays both)")
+    env = PickPlaceEnv(EnvConfig(num_envs=N, device="cpu", image_size=SIZE, seed=seed))
     env.reset()
     white = wp.to_torch(env.state.body_q).view(N, -1, 7)[:, env.index.white, :3]
     poses = [list(look_at((x + 0.05, y - 0.04, z + 0.35), (x, y, z))) for x, y, z in white.tolist()]
@@ -57,7 +61,8 @@ def test_zoom_equals_a_camera_of_the_narrower_field_of_view(scene, rng):
     narrow = 2.0 * math.degrees(math.atan(math.tan(math.radians(37.5)) / zoom))
     reference = render(RayCastCamera(model, SIZE, SIZE, narrow), body_q, poses)
     assert off_fraction(zoomed, reference) < 0.005
-    assert off_fraction(zoomed, render(RayCastCamera(model, SIZE, SIZE, 75.0), body_q, poses)) > 0.05
+    # not vacuous: the zoom moved pixels (at zoom 1.1, 0.032-0.058 of them over 20 scenes, against 0 above)
+    assert off_fraction(zoomed, render(RayCastCamera(model, SIZE, SIZE, 75.0), body_q, poses)) > 0.02
 
 
 def test_a_mount_offset_equals_moving_the_camera_poses(scene, rng):
