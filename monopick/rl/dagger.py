@@ -103,6 +103,11 @@ class DaggerRunner:
         self._apply_widening()
 
     @property
+    def filled(self) -> int:
+        """Pairs the dataset holds now: those stored, up to ``teacher_buffer``."""
+        return min(self.stored, self.labels.shape[0])
+
+    @property
     def warming_up(self) -> bool:
         """The next iteration only collects (``teacher_warmup``), the teacher driving every env."""
         return self.stored < self.learner.cfg.dagger.teacher_warmup * self.batch_size
@@ -174,13 +179,13 @@ class DaggerRunner:
     def _weights(self) -> torch.Tensor:
         """(A,) what each action's squared error is multiplied by: 1 / (its label variance over the dataset +
         ``teacher_variance_eps``)."""
-        variance = self.labels[: min(self.stored, self.labels.shape[0])].var(0)
+        variance = self.labels[: self.filled].var(0)
         return 1.0 / (variance + self.learner.cfg.dagger.teacher_variance_eps)
 
     def _update(self, lr: float) -> tuple[torch.Tensor, torch.Tensor]:
         """The regression at ``lr``; returns its mean loss and the per-action weights (A,) it divided the errors by."""
         learner, cfg, model = self.learner, self.learner.cfg.update, self.learner.model
-        filled = min(self.stored, self.labels.shape[0])
+        filled = self.filled
         newest = torch.arange(self.stored - self.batch_size, self.stored, device=learner.device) % self.labels.shape[0]
         model.update_normalizers({k: buf[newest] for k, buf in self.buffer.items() if k != "rgb"})
         minibatch = self.batch_size // cfg.num_minibatches
@@ -243,7 +248,7 @@ class DaggerRunner:
 
     def state_dict(self) -> dict[str, Any]:
         """The dataset and the control RNG (the learner and the env checkpoint themselves)."""
-        filled = min(self.stored, self.labels.shape[0])
+        filled = self.filled
         return {
             "stored": self.stored,
             "buffer": {k: buf[:filled] for k, buf in self.buffer.items()},
