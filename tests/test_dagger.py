@@ -216,7 +216,7 @@ def test_the_widening_schedule_follows_the_students_stack_rate_and_resumes(rng):
         seed=int(rng.integers(1000)),
     ))  # fmt: skip
     env = StackingEnv(8, seed=int(rng.integers(1000)))
-    teacher = linear_teacher(torch.randn(STATE_DIM, ACTIONS))
+    teacher = linear_teacher(torch.as_tensor(rng.normal(size=(STATE_DIM, ACTIONS)), dtype=torch.float32))
     runner = DaggerRunner(env, Learner(cfg, action_dim=ACTIONS, state_dim=STATE_DIM), teacher)
     assert runner.widening == 0.0 and env.strengths == [0.0]  # the appearance starts plain
     widths = [runner.train_iteration()["widening"] for _ in range(4)]  # warm-up (teacher drives: no widening)

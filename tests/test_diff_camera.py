@@ -16,8 +16,8 @@ from monopick.render.camera import look_at
 from monopick.render.raycaster import RayCastCamera
 
 
-def test_the_soft_image_becomes_the_hard_one_as_the_edge_narrows():
-    env = PickPlaceEnv(EnvConfig(num_envs=3, device="cpu", image_size=32, seed=int(torch.randint(0, 1000, ()))))
+def test_the_soft_image_becomes_the_hard_one_as_the_edge_narrows(rng):
+    env = PickPlaceEnv(EnvConfig(num_envs=3, device="cpu", image_size=32, seed=int(rng.integers(1000))))
     hard = env.reset()["rgb"].float()
     camera = SoftCamera(env.camera.camera)
     body_q = wp.to_torch(env.state.body_q).view(3, -1, 7)

@@ -28,12 +28,11 @@ def test_history_keeps_the_latest_k_images_oldest_first_and_restarts_per_env():
         FrameHistory(0, observation(0, [True])["rgb"])
 
 
-def test_strided_history_matches_a_reference_with_random_episode_starts_and_restores_from_its_state():
+def test_strided_history_matches_a_reference_with_random_episode_starts_and_restores_from_its_state(rng):
     k, stride, n, steps = 3, 4, 5, 40
     history = FrameHistory(k, observation(0, [True] * n, side=2)["rgb"], stride)
     history.stacked.fill_(255)  # poison: every slot must be rewritten
-    seed = int(torch.randint(0, 2**31, ()))
-    generator = torch.Generator().manual_seed(seed)
+    generator = torch.Generator().manual_seed(int(rng.integers(2**31)))
     values = torch.randint(0, 200, (steps, n), generator=generator)
     first = torch.rand(steps, n, generator=generator) < 0.1
     first[0] = True
@@ -44,7 +43,7 @@ def test_strided_history_matches_a_reference_with_random_episode_starts_and_rest
         stacked = history.stack(obs)["rgb"]
         for env in range(n):  # slot j shows step t - stride (k - 1 - j), but none before the episode's first
             seen = [int(values[max(t - stride * (k - 1 - j), int(begun[env])), env]) for j in range(k)]
-            assert [int(stacked[env, 3 * j, 0, 0]) for j in range(k)] == seen, (seed, t, env)
+            assert [int(stacked[env, 3 * j, 0, 0]) for j in range(k)] == seen, (t, env)
     restored = FrameHistory(k, observation(0, [True] * n, side=2)["rgb"], stride)
     restored.load_state_dict(history.state_dict())
     assert torch.equal(restored.stacked, history.stacked)

@@ -13,10 +13,9 @@ A = 7
 K = 12
 
 
-def fresh_gen() -> torch.Generator:
-    seed = int(np.random.SeedSequence().entropy % 2**31)
-    print(f"random seed: {seed}")
-    return torch.Generator().manual_seed(seed)
+def fresh_gen(rng: np.random.Generator) -> torch.Generator:
+    """A torch generator seeded from the test's ``rng`` (fresh each run; MONOPICK_TEST_SEED replays it)."""
+    return torch.Generator().manual_seed(int(rng.integers(2**31)))
 
 
 def make_obs(B: int, image_size: int, gen: torch.Generator) -> dict[str, torch.Tensor]:
@@ -33,10 +32,10 @@ def ids(params: object) -> set[int]:
 
 @pytest.mark.parametrize("image_size", [64, 84, 32])
 @pytest.mark.parametrize("network", ["paper", "fast", "keypoints"])
-def test_pixel_output_shapes(network: str, image_size: int) -> None:
+def test_pixel_output_shapes(network: str, image_size: int, rng) -> None:
     cfg = ModelConfig(network=network)  # type: ignore[arg-type]
     m = ActorCritic(cfg, A, image_size=image_size, state_dim=K)
-    obs = m.normalize_obs(make_obs(5, image_size, fresh_gen()))
+    obs = m.normalize_obs(make_obs(5, image_size, fresh_gen(rng)))
     assert set(obs) == {"rgb", "cpe"}
     mu, v = m(obs)
     assert mu.shape == (5, A) and v.shape == (5,)
@@ -60,19 +59,19 @@ def test_paper_architecture() -> None:
     assert PRESETS["paper"].lowdim_fc == 256
 
 
-def test_state_mode_shapes_and_keys() -> None:
+def test_state_mode_shapes_and_keys(rng) -> None:
     cfg = ModelConfig(obs_mode="state")
     m = ActorCritic(cfg, A, state_dim=K)
     assert m.obs_keys == ("state",)
-    obs = m.normalize_obs(make_obs(4, 32, fresh_gen()))
+    obs = m.normalize_obs(make_obs(4, 32, fresh_gen(rng)))
     mu, v = m(obs)
     assert mu.shape == (4, A) and v.shape == (4,)
 
 
-def test_asymmetric_critic_reads_state() -> None:
+def test_asymmetric_critic_reads_state(rng) -> None:
     m = ActorCritic(ModelConfig(asymmetric_critic=True), A, image_size=32, state_dim=K)
     assert m.actor_keys == ("rgb", "cpe") and m.critic_keys == ("state",)
-    obs = make_obs(3, 32, fresh_gen())
+    obs = make_obs(3, 32, fresh_gen(rng))
     v1 = m.critic_value(m.normalize_obs(obs))
     obs2 = dict(obs, rgb=torch.zeros_like(obs["rgb"]))
     assert torch.equal(v1, m.critic_value(m.normalize_obs(obs2)))
@@ -94,9 +93,9 @@ def test_fast_preset_shares_only_the_encoder() -> None:
 
 
 @pytest.mark.parametrize("network", ["paper", "fast", "keypoints"])
-def test_gradients_reach_both_branches(network: str) -> None:
+def test_gradients_reach_both_branches(network: str, rng) -> None:
     m = ActorCritic(ModelConfig(network=network), A, image_size=32, state_dim=K)  # type: ignore[arg-type]
-    obs = m.normalize_obs(make_obs(6, 32, fresh_gen()))
+    obs = m.normalize_obs(make_obs(6, 32, fresh_gen(rng)))
     mu, v = m(obs)
     mu.square().sum().backward(retain_graph=True)
     enc = m.actor_encoder
@@ -117,8 +116,8 @@ def test_gradients_reach_both_branches(network: str) -> None:
         assert all(p.grad is None for p in m.actor_parameters())
 
 
-def test_channels_last_matches_contiguous() -> None:
-    gen = fresh_gen()
+def test_channels_last_matches_contiguous(rng) -> None:
+    gen = fresh_gen(rng)
     obs = make_obs(4, 48, gen)
     a = ActorCritic(ModelConfig(), A, image_size=48, state_dim=K, seed=3)
     b = ActorCritic(ModelConfig(channels_last=True), A, image_size=48, state_dim=K, seed=3)
@@ -145,8 +144,8 @@ def test_init_is_seeded_and_does_not_touch_global_rng() -> None:
     assert torch.all(d.log_std == -1.5)
 
 
-def test_input_normalisation_and_image_scaling() -> None:
-    gen = fresh_gen()
+def test_input_normalisation_and_image_scaling(rng) -> None:
+    gen = fresh_gen(rng)
     m = ActorCritic(ModelConfig(), A, image_size=32, state_dim=K)
     obs = make_obs(50, 32, gen)
     obs["cpe"] = obs["cpe"] * 0.1 + torch.tensor([0.5, -0.2, 0.3])
@@ -166,8 +165,8 @@ def test_small_image_rejected() -> None:
         ActorCritic(ModelConfig(), A, state_dim=K)
 
 
-def test_spatial_softmax_finds_a_peak_where_it_is() -> None:
-    gen = fresh_gen()
+def test_spatial_softmax_finds_a_peak_where_it_is(rng) -> None:
+    gen = fresh_gen(rng)
     h, w = 9, 13
     maps = torch.randn(3, 4, h, w, generator=gen)
     rows, cols = torch.randint(0, h, (3, 4), generator=gen), torch.randint(0, w, (3, 4), generator=gen)

@@ -214,7 +214,8 @@ class DaggerRunner:
     def train_iteration(self) -> dict[str, float]:
         """One collection + one regression; metrics as floats (``actor_loss``: the variance-weighted imitation MSE on
         the dataset; ``val_loss``: the same on this iteration's held-out envs, with the dataset's weights, NaN
-        without a holdout)."""
+        without a holdout; those envs are driven as ``teacher_share`` says, so it steps up when the student takes
+        over from the teacher, whose states the student errs less on, with or without learning)."""
         if self.obs is None:
             self.reset()
         share, lr, warming_up = self.teacher_share, self.lr, self.warming_up
