@@ -12,7 +12,7 @@ import torch
 import warp as wp
 from tqdm import tqdm
 
-from .cli_args import in_flag_words, non_negative_int, positive_int
+from .cli_args import in_flag_words, non_negative_int, positive_int, unit_float
 from .evaluate import PAPER_ROWS, FailureRecorder, markdown_table, run_episodes
 from .policy import BUILT_IN, PRETRAINED_DIR, make_policy, pretrained_paths, trained_env_settings, trained_image_size
 from .render.perturbations import PERTURBATIONS
@@ -103,6 +103,9 @@ def run_eval(args: argparse.Namespace) -> list[dict]:
         args.record_failures = 0 if args.renderer == "none" else 3
     if args.renderer == "none" and (args.record_failures or args.video or args.perturb):
         raise ValueError("--renderer none renders no image: --record-failures, --video and --perturb need a camera")
+    strength = args.perturb_strength
+    if strength is not None and not args.perturb:
+        raise ValueError("--perturb-strength scales the --perturb perturbations: name at least one")
     for index, (name, look) in enumerate((name, look) for name in names for look in looks):
         cfg = EnvConfig(
             **trained_env_settings(name),
@@ -115,6 +118,8 @@ def run_eval(args: argparse.Namespace) -> list[dict]:
             appearance=look,
         )
         env = PickPlaceEnv(cfg)
+        if look != "none" and strength is not None:
+            env.set_appearance_strength(strength)  # the first reset of run_episodes draws at it
         policy = make_policy(name, env, args.seed)
         on_step = None
         if args.record_failures:
@@ -132,12 +137,16 @@ def run_eval(args: argparse.Namespace) -> list[dict]:
             print(f"video: {video.close()}")
         shipped = Path(name).resolve().parent == PRETRAINED_DIR.resolve()
         label = f"pretrained/{Path(name).name}" if shipped else name
-        rows.append(records.row(label if look == "none" else f"{label} [{look}]", policy_dt=cfg.policy_dt))
+        if look != "none":
+            label = f"{label} [{look}]" if strength is None else f"{label} [{look} x{strength:g}]"
+        rows.append(records.row(label, policy_dt=cfg.policy_dt))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     table = markdown_table(rows + [dict(r) for r in PAPER_ROWS])
     (out / "table.md").write_text(table + "\n")
-    (out / "table.json").write_text(json.dumps({"seed": args.seed, "rows": rows, "reported": PAPER_ROWS}, indent=1))
+    (out / "table.json").write_text(
+        json.dumps({"seed": args.seed, "perturb_strength": strength, "rows": rows, "reported": PAPER_ROWS}, indent=1)
+    )
     print(table)
     for row in rows:
         failures = ", ".join(f"{k} {v}" for k, v in row["failures"].items() if v)
@@ -244,6 +253,14 @@ def build_parser() -> argparse.ArgumentParser:
         choices=[name for name in PERTURBATIONS if name != "train"],
         help="also evaluate each policy under this held-out image perturbation (monopick.render.perturbations); "
         "repeatable",
+    )
+    evaluate.add_argument(
+        "--perturb-strength",
+        type=unit_float,
+        default=None,
+        metavar="K",
+        help="scale each --perturb perturbation's departure from the plain scene by K in [0, 1] (0: the plain scene; "
+        "default: the full ranges); rows are labelled [name xK]",
     )
     evaluate.add_argument(
         "--num-envs", type=positive_int, default=None, help="parallel envs (default: min(episodes, 256))"

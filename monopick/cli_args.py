@@ -30,6 +30,14 @@ def non_negative_float(text: str) -> float:
     return value
 
 
+def unit_float(text: str) -> float:
+    """argparse type: a float in [0, 1]."""
+    value = float(text)
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"must be in [0, 1], got {text}")
+    return value
+
+
 def in_flag_words(message: str, parser: argparse.ArgumentParser) -> str:
     """``message`` with each ``EnvConfig.<field>`` that the command sets by a flag written as that flag
     (``EnvConfig.image_size`` -> ``--image-size``), so an error names what the user typed."""

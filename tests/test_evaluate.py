@@ -1,5 +1,7 @@
 """Evaluation: exactly E episodes, each counted once, counts equal to the flags logged per episode."""
 
+import json
+
 import numpy as np
 import pytest
 import torch
@@ -120,3 +122,41 @@ def test_failures_are_saved_as_gifs_with_both_views(tmp_path):
         first = np.asarray(gif.convert("RGB"))
     half = first.shape[1] // 2
     assert not np.array_equal(first[:, :half], first[:, half:])
+
+
+def test_perturb_strength_scales_what_each_perturbed_row_sees(tmp_path, capsys, rng, monkeypatch):
+    """Each env's first images: at --perturb-strength 0 the plain scene's, at 1 (the default) not; rows labelled
+    and the strength saved; bad strengths refused by name."""
+    import monopick.cli as cli
+
+    envs = []
+
+    class Recording(PickPlaceEnv):  # keeps the images of its latest reset (run_episodes' one)
+        def reset(self, *args, **kwargs):
+            obs = super().reset(*args, **kwargs)
+            self.reset_images = obs["rgb"].clone()
+            if self not in envs:
+                envs.append(self)
+            return obs
+
+    monkeypatch.setattr(cli, "PickPlaceEnv", Recording)
+    looks = [str(name) for name in rng.choice(["tint", "zoom", "mount", "noise", "dim", "bright"], 2, replace=False)]
+    args = ["eval", "--policy", "expert", "--episodes", "2", "--num-envs", "2", "--device", "cpu", "--quiet"]
+    args += ["--image-size", "32", "--seed", str(int(rng.integers(1000)))]
+    args += [flag for look in looks for flag in ("--perturb", look)]
+    for strength in ("0", None):
+        envs.clear()
+        out = tmp_path / f"at{strength}"
+        extra = ["--perturb-strength", strength] if strength is not None else []
+        assert cli.main([*args, *extra, "--out", str(out)]) == 0
+        plain, *perturbed = [env.reset_images for env in envs]  # one env per row: plain, then each look
+        table = json.loads((out / "table.json").read_text())
+        assert table["perturb_strength"] == (float(strength) if strength is not None else None)
+        suffix = " x0]" if strength is not None else "]"
+        assert [row["policy"] for row in table["rows"]] == ["expert", *(f"expert [{look}{suffix}" for look in looks)]
+        for image in perturbed:
+            assert torch.equal(image, plain) == (strength is not None)
+    assert cli.main([*args, "--perturb-strength", "1.5", "--out", str(tmp_path / "bad")]) == 2
+    assert "--perturb-strength: must be in [0, 1], got 1.5" in capsys.readouterr().err
+    assert cli.main([*args[:-4], "--perturb-strength", "0.5", "--out", str(tmp_path / "none")]) == 2
+    assert "--perturb-strength scales the --perturb perturbations" in capsys.readouterr().err
