@@ -1,5 +1,5 @@
 #!/bin/sh
-# The GPU figures the open issues ask for, in one device call (after the wheels are staged; see DEVELOPERS.md).
+# The GPU figures the open issues ask for, in one device call (after the wheels are staged: benchmarks/gpu_repack.sh says how).
 # Usage on the device machine: sh benchmarks/gpu_checklist.sh
 # Only 8 files come back from a device call: the outputs are written to runs/gpu_checklist and come back as
 # $OUT/checklist.tar.gz (or ./gpu_out), with all.log beside it.

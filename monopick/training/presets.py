@@ -199,9 +199,10 @@ PRESETS["paper-pixels-robust"] = {
 }
 PRESETS["paper-pixels-robust-cpu"] = {
     "doc": "paper-pixels-robust on the CPU: 128 envs, the dataset and minibatches scaled to them, the plain scene and "
-    "photometric augmentation of every image only (under the training appearance the student lost every stack "
-    "within the CPU run, and the widened geometric augmentation cost more plain stacks than it bought, "
-    "benchmarks/RESULTS.md)",
+    "photometric augmentation of half of each minibatch only (under the training appearance the student lost every "
+    "stack within the CPU run, and the widened geometric augmentation cost more plain stacks than it bought; with "
+    "every image augmented the first fits lost most stacks), the lr falling to a tenth over 450 iterations; "
+    "--max-minutes 80 from paper-pixels.pt made the shipped paper-pixels-robust.pt (benchmarks/RESULTS.md)",
     "env": {**PRESETS["paper-pixels-robust"]["env"], "num_envs": 128, "device": "cpu", "appearance": "none"},
     "ppo": {
         **PRESETS["paper-pixels-robust"]["ppo"],
@@ -210,8 +211,9 @@ PRESETS["paper-pixels-robust-cpu"] = {
         "augment_shift": 0.0,
         "augment_rotate_deg": 0.0,
         "augment_zoom": 0.0,
-        "augment_share": 1.0,
         "teacher_widen_at": 0.0,
+        "teacher_lr_decay": 450,
+        "teacher_lr_final": 0.1,
     },
     "iterations": 600,
 }
