@@ -10,12 +10,23 @@ import warp as wp
 wp.config.quiet = True
 
 
+def fresh_seed(what: str) -> int:
+    """A seed drawn fresh every run, or MONOPICK_TEST_SEED's; printed (pytest shows it on failure)."""
+    seed = int(os.environ.get("MONOPICK_TEST_SEED", np.random.SeedSequence().entropy % 2**32))
+    print(f"{what} seed {seed} (replay with MONOPICK_TEST_SEED={seed})")
+    return seed
+
+
 @pytest.fixture
 def rng() -> np.random.Generator:
     """Fresh random draws every run; the seed is printed (shown on failure), MONOPICK_TEST_SEED replays it."""
-    seed = int(os.environ.get("MONOPICK_TEST_SEED", np.random.SeedSequence().entropy % 2**32))
-    print(f"rng seed {seed} (replay with MONOPICK_TEST_SEED={seed})")
-    return np.random.default_rng(seed)
+    return np.random.default_rng(fresh_seed("rng"))
+
+
+@pytest.fixture(scope="module")
+def module_seed() -> int:
+    """The same for a module-scoped fixture (which cannot use ``rng``): one seed per module."""
+    return fresh_seed("module")
 
 
 @pytest.fixture(autouse=True)

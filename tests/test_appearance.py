@@ -3,9 +3,7 @@ without it, the held-out ranges outside the training ones, and the draws seeded,
 state."""
 
 import math
-import os
 
-import numpy as np
 import pytest
 import torch
 import warp as wp
@@ -19,10 +17,8 @@ N, SIZE = 3, 48
 
 
 @pytest.fixture(scope="module")
-def scene():
-    seed = int(os.environ.get("MONOPICK_TEST_SEED", np.random.SeedSequence().entropy % 2**32)) % 999
-    print(f"scene seed {seed} (the rng's seed modulo 999; MONOPICK_TEST_SEED replays both)")
-    env = PickPlaceEnv(EnvConfig(num_envs=N, device="cpu", image_size=SIZE, seed=seed))
+def scene(module_seed):
+    env = PickPlaceEnv(EnvConfig(num_envs=N, device="cpu", image_size=SIZE, seed=module_seed % 999))
     env.reset()
     white = wp.to_torch(env.state.body_q).view(N, -1, 7)[:, env.index.white, :3]
     poses = [list(look_at((x + 0.05, y - 0.04, z + 0.35), (x, y, z))) for x, y, z in white.tolist()]
