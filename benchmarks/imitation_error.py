@@ -6,6 +6,7 @@ episode's flags so far: ``far`` (grip site over 5 cm from the white cube in xy, 
 5 cm, not grasped), ``carry`` (grasped, not yet lifted & aligned), ``place`` (lifted & aligned).
 
     python -m benchmarks.imitation_error --policy monopick/pretrained/paper-pixels.pt --device cpu
+    python -m benchmarks.imitation_error ... --perturb mount --perturb-strength 0.05   # the student sees it
 
 Prints one JSON line per (policy, phase) and a markdown table: RMS error of the position part (3 numbers) and the
 rotation part (3), the gripper sign's agreement, and the share of steps in that phase.
@@ -19,8 +20,10 @@ import torch
 
 from benchmarks.common import report
 from monopick import EnvConfig, PickPlaceEnv
+from monopick.cli_args import unit_float
 from monopick.kernels.observe import STATE_SLICES
 from monopick.policy import make_policy, trained_image_size
+from monopick.render.perturbations import HELD_OUT
 from monopick.training.expert import ScriptedExpert
 
 PHASES = ("far", "near", "carry", "place")
@@ -37,7 +40,12 @@ def phase_of(state: torch.Tensor, grasped: torch.Tensor, aligned: torch.Tensor) 
 
 def measure(policy: str, args: argparse.Namespace) -> list[dict]:
     size = args.image_size or trained_image_size(policy) or 64
-    env = PickPlaceEnv(EnvConfig(num_envs=args.num_envs, device=args.device, seed=args.seed, image_size=size))
+    look = args.perturb or "none"
+    env = PickPlaceEnv(
+        EnvConfig(num_envs=args.num_envs, device=args.device, seed=args.seed, image_size=size, appearance=look)
+    )
+    if args.perturb_strength is not None:
+        env.set_appearance_strength(args.perturb_strength)
     expert, student = ScriptedExpert(env), make_policy(policy, env)
     sums = torch.zeros(len(PHASES), 4, dtype=torch.float64, device=env.device)  # pos sq, rot sq, grip agree, count
     grasped = torch.zeros(env.num_envs, dtype=torch.bool, device=env.device)
@@ -69,6 +77,7 @@ def measure(policy: str, args: argparse.Namespace) -> list[dict]:
             {
                 "benchmark": "imitation_error",
                 "policy": policy,
+                "perturb": f"{look} x{args.perturb_strength}" if args.perturb_strength is not None else look,
                 "phase": name,
                 "share": round(n / total, 3),
                 "pos_rms": round(float((sums[i, 0] / max(n, 1) / 3) ** 0.5), 4),
@@ -87,9 +96,13 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=150, help="env steps (the expert stacks in about 80)")
     parser.add_argument("--image-size", type=int, default=None, help="default: the size the policy was trained on")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--perturb", choices=HELD_OUT, default=None, help="the student sees this perturbation")
+    parser.add_argument("--perturb-strength", type=unit_float, default=None, help="of --perturb, in [0, 1]")
     args = parser.parse_args()
+    if args.perturb_strength is not None and args.perturb is None:
+        parser.error("--perturb-strength needs --perturb")
     rows = [row for policy in args.policy for row in measure(policy, args)]
-    report(rows, ("policy", "phase", "share", "pos_rms", "rot_rms", "gripper_agree"))
+    report(rows, ("policy", "perturb", "phase", "share", "pos_rms", "rot_rms", "gripper_agree"))
 
 
 if __name__ == "__main__":

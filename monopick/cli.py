@@ -15,7 +15,7 @@ from tqdm import tqdm
 from .cli_args import in_flag_words, non_negative_int, positive_int, unit_float
 from .evaluate import PAPER_ROWS, FailureRecorder, markdown_table, run_episodes
 from .policy import BUILT_IN, PRETRAINED_DIR, make_policy, pretrained_paths, trained_env_settings, trained_image_size
-from .render.perturbations import PERTURBATIONS
+from .render.perturbations import HELD_OUT
 from .render.viz import mosaic, save_png
 from .sim.buffers import PHASE_FLAGS
 from .sim.config import PHYSICS_BACKENDS, EnvConfig
@@ -250,7 +250,7 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument(
         "--perturb",
         action="append",
-        choices=[name for name in PERTURBATIONS if name != "train"],
+        choices=HELD_OUT,
         help="also evaluate each policy under this held-out image perturbation (monopick.render.perturbations); "
         "repeatable",
     )

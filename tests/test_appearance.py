@@ -10,7 +10,7 @@ import warp as wp
 
 from monopick import EnvConfig, PickPlaceEnv
 from monopick.render.camera import look_at
-from monopick.render.perturbations import PERTURBATIONS, Perturbation
+from monopick.render.perturbations import HELD_OUT, PERTURBATIONS, TRAINING_LOOKS, Perturbation
 from monopick.render.raycaster import RayCastCamera
 
 N, SIZE = 3, 48
@@ -115,9 +115,13 @@ def test_a_tint_changes_only_the_pixels_of_its_shape(scene):
 
 def test_held_out_perturbations_lie_outside_the_training_ranges():
     train = PERTURBATIONS["train"]
-    for name, spec in PERTURBATIONS.items():
-        if name == "train":
-            continue
+    assert set(HELD_OUT) | set(TRAINING_LOOKS) == set(PERTURBATIONS) and not set(HELD_OUT) & set(TRAINING_LOOKS)
+    camera_only = PERTURBATIONS["train_camera"]  # train's camera geometry, nothing else
+    for field in Perturbation.__dataclass_fields__:
+        geometry = field.startswith(("zoom", "mount"))
+        assert getattr(camera_only, field) == (getattr(train, field) if geometry else None), field
+    for name in HELD_OUT:
+        spec = PERTURBATIONS[name]
         aspects = [f for f in Perturbation.__dataclass_fields__ if getattr(spec, f) is not None]
         assert aspects, name
         for field in aspects:
@@ -171,6 +175,29 @@ def test_a_strength_scales_every_aspect_from_the_plain_scene_and_zero_renders_it
             full.set_appearance_strength(bad)
     with pytest.raises(ValueError, match="appearance is 'none'"):
         PickPlaceEnv(EnvConfig(num_envs=1, device="cpu", image_size=16)).set_appearance_strength(0.5)
+
+
+def test_a_share_of_worlds_renders_plain_and_the_share_is_drawn_anew_at_each_reset(rng):
+    n, seed, share = 24, int(rng.integers(999)), float(rng.uniform(0.3, 0.7))
+    cfg = dict(num_envs=n, device="cpu", image_size=16, seed=seed)
+    env = PickPlaceEnv(EnvConfig(**cfg, appearance="train_camera", appearance_share=share))
+    plain_env = PickPlaceEnv(EnvConfig(**cfg))
+    drawn_before = None
+    for _ in range(2):
+        rgb, plain = env.reset()["rgb"].to(torch.int32), plain_env.reset()["rgb"].to(torch.int32)
+        t = env.appearance.tensors
+        drawn = (t["zoom"] != 1.0) | (t["mount"][:, :3].norm(dim=1) > 0)
+        assert 0 < int(drawn.sum()) < n  # both kinds (each side empty with chance <= 0.7 ** 24)
+        assert torch.equal(t["zoom"][~drawn], torch.ones(int((~drawn).sum())))
+        assert torch.equal(t["mount"][~drawn, 6], torch.ones(int((~drawn).sum())))  # no turn either
+        off = torch.tensor([off_fraction(rgb[w : w + 1], plain[w : w + 1]) for w in range(n)])
+        assert (off[~drawn] == 0.0).all()
+        assert (off[drawn] > 0.0).float().mean() > 0.5  # (a draw near the plain camera may move no pixel at 16 px)
+        assert drawn_before is None or not torch.equal(drawn, drawn_before)  # (equal with chance <= 0.58 ** 24)
+        drawn_before = drawn
+    for bad in (0.0, 1.5):
+        with pytest.raises(ValueError, match="appearance_share"):
+            EnvConfig(appearance="train", appearance_share=bad).validate()
 
 
 def test_a_loaded_state_renders_what_the_unbroken_run_renders(tmp_path, rng):

@@ -24,7 +24,9 @@ def test_imitation_error_is_zero_for_the_expert_itself_and_not_for_a_zero_policy
 
     from benchmarks.imitation_error import PHASES, measure
 
-    args = argparse.Namespace(num_envs=2, device="cpu", seed=3, steps=40, image_size=8)
+    args = argparse.Namespace(
+        num_envs=2, device="cpu", seed=3, steps=40, image_size=8, perturb=None, perturb_strength=None
+    )
     expert = {row["phase"]: row for row in measure("expert", args)}
     zero = {row["phase"]: row for row in measure("zero", args)}
     assert set(expert) == set(PHASES) and abs(sum(row["share"] for row in expert.values()) - 1.0) < 1e-2
@@ -34,6 +36,24 @@ def test_imitation_error_is_zero_for_the_expert_itself_and_not_for_a_zero_policy
         assert expert[phase]["pos_rms"] == 0.0 and expert[phase]["rot_rms"] == 0.0
         assert expert[phase]["gripper_agree"] == 1.0
     assert zero["far"]["pos_rms"] > 0.05  # the expert moves at speed while far from the cube
+
+
+def test_imitation_error_scores_the_student_on_the_perturbed_images(rng):
+    import argparse
+
+    from benchmarks.imitation_error import measure
+
+    seed = int(rng.integers(99))
+
+    def far_phase(perturb: str | None, strength: float | None) -> dict:
+        args = argparse.Namespace(num_envs=2, device="cpu", seed=seed, steps=6, image_size=None, perturb=perturb,
+                                  perturb_strength=strength)  # fmt: skip
+        return measure("monopick/pretrained/paper-pixels.pt", args)[0]
+
+    plain, zero, full = far_phase(None, None), far_phase("mount", 0.0), far_phase("mount", None)
+    assert (plain["perturb"], zero["perturb"], full["perturb"]) == ("none", "mount x0.0", "mount")
+    assert abs(zero["pos_rms"] - plain["pos_rms"]) < 1e-3  # strength 0 renders the plain scene (within a grey level)
+    assert abs(full["pos_rms"] - plain["pos_rms"]) > 1e-3  # the student saw the moved camera
 
 
 def test_network_benchmark_times_every_preset_and_counts_parameters():

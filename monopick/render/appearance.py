@@ -2,7 +2,8 @@
 and applied inside the ray caster's kernels (:mod:`monopick.kernels.look`): light direction and strength, shape
 colour tints, sensor noise, zoom (field of view) and the camera's mount offset.
 
-``EnvConfig(appearance="train")`` randomises all of them mildly, for training. The other names are held out:
+``EnvConfig(appearance="train")`` randomises all of them mildly, for training (``"train_camera"`` its zoom and mount
+offset alone; ``EnvConfig.appearance_share`` leaves a share of the episodes plain). The other names are held out:
 each pushes one aspect outside the training ranges, for ``monopick eval --perturb NAME``. Off by default
 (``"none"``): the benchmark scene renders exactly as without this module. Draws are seeded by the env's seed and
 happen on the device, without a host sync; the drawn values, the generator's state and the noise seed are part of
@@ -31,12 +32,19 @@ class Appearance:
         num_envs: N.
         seed: seeds every draw.
         device: the env's torch device.
+        share: chance (0..1] that a world's episode draws from ``spec``; the others render the plain scene.
     """
 
     def __init__(
-        self, camera: RayCastCamera, spec: Perturbation, num_envs: int, seed: int, device: torch.device
+        self,
+        camera: RayCastCamera,
+        spec: Perturbation,
+        num_envs: int,
+        seed: int,
+        device: torch.device,
+        share: float = 1.0,
     ) -> None:
-        self.spec, self.n, self.device = spec, num_envs, device
+        self.spec, self.n, self.device, self.share = spec, num_envs, device, share
         self.strength = 1.0
         """Share (0..1) of each drawn aspect's departure from the plain scene that the next draws keep (a widening
         schedule sets it; 0 draws the plain look, 1 the spec's ranges)."""
@@ -75,8 +83,12 @@ class Appearance:
 
     def draw(self, worlds: torch.Tensor) -> None:
         """Draw new values for the worlds in ``worlds`` bool (N,) (the others keep theirs), each aspect's departure
-        from the plain look scaled by :attr:`strength` (the same random numbers are drawn at any strength)."""
-        s, n, t, k = self.spec, self.n, self.tensors, self.strength
+        from the plain look scaled by :attr:`strength`, and by 0 in the worlds that lose the draw for :attr:`share`
+        (the same random numbers are drawn at any strength)."""
+        s, n, t = self.spec, self.n, self.tensors
+        k = torch.full((n,), self.strength, device=self.device)
+        if self.share < 1.0:
+            k = k * (torch.rand(n, generator=self.generator, device=self.device) < self.share)
         new: dict[str, torch.Tensor] = {}
         if "to_light" in t:
             if s.light_elevation_deg is not None:
@@ -84,7 +96,7 @@ class Appearance:
                 azimuth = 2.0 * math.pi * torch.rand(n, generator=self.generator, device=self.device)
                 drawn = torch.stack((elevation.cos() * azimuth.cos(), elevation.cos() * azimuth.sin(),
                                      elevation.sin()), dim=1)  # fmt: skip
-                between = self.base_to_light + k * (drawn - self.base_to_light)
+                between = self.base_to_light + k[:, None] * (drawn - self.base_to_light)
                 new["to_light"] = between / between.norm(dim=1, keepdim=True).clamp_min(1e-9)
             else:
                 new["to_light"] = self.base_to_light.expand(n, 3)
@@ -93,7 +105,7 @@ class Appearance:
         if "zoom" in t:
             new["zoom"] = 1.0 + k * self._sign(n) * self._uniform(s.zoom, n)
         if "mount" in t:
-            offset = k * self._direction(n) * self._uniform(s.mount_offset_m or (0.0, 0.0), n)[:, None]
+            offset = self._direction(n) * (k * self._uniform(s.mount_offset_m or (0.0, 0.0), n))[:, None]
             half = 0.5 * k * torch.deg2rad(self._uniform(s.mount_angle_deg or (0.0, 0.0), n))
             quat = torch.cat((self._direction(n) * half.sin()[:, None], half.cos()[:, None]), dim=1)
             new["mount"] = torch.cat((offset, quat), dim=1)
@@ -103,7 +115,7 @@ class Appearance:
             t[name].copy_(torch.where(worlds[:, None] if t[name].ndim == 2 else worlds, value.to(self.device), t[name]))
         if "slot_tint" in t:
             slots = len(self.slot_world)
-            tint = 1.0 + k * self._sign(slots, 3) * self._uniform(s.tint, slots, 3)
+            tint = 1.0 + k[self.slot_world][:, None] * self._sign(slots, 3) * self._uniform(s.tint, slots, 3)
             t["slot_tint"].copy_(torch.where(worlds[self.slot_world][:, None], tint, t["slot_tint"]))
 
     def next_frame(self) -> None:

@@ -39,6 +39,7 @@ PERTURBATIONS: dict[str, Perturbation] = {
         mount_offset_m=(0.0, 0.004),
         mount_angle_deg=(0.0, 1.0),
     ),  # fmt: skip
+    "train_camera": Perturbation(zoom=(0.0, 0.04), mount_offset_m=(0.0, 0.004), mount_angle_deg=(0.0, 1.0)),
     "low_sun": Perturbation(light_elevation_deg=(10.0, 22.0)),
     "dim": Perturbation(light_scale=(0.4, 0.55)),
     "bright": Perturbation(light_scale=(1.5, 1.8)),
@@ -47,5 +48,11 @@ PERTURBATIONS: dict[str, Perturbation] = {
     "zoom": Perturbation(zoom=(0.08, 0.12)),
     "mount": Perturbation(mount_offset_m=(0.008, 0.012), mount_angle_deg=(2.0, 3.0)),
 }
-"""``train`` for training (its light elevations include the benchmark scene's 35 deg); every other entry lies
-outside its ranges in the aspect it perturbs (held out)."""
+"""``train`` for training (its light elevations include the benchmark scene's 35 deg), ``train_camera`` its camera
+geometry alone (zoom and mount offset: what no transform of the learner's images imitates); every other entry lies
+outside ``train``'s ranges in the aspect it perturbs (held out)."""
+
+TRAINING_LOOKS: tuple[str, ...] = ("train", "train_camera")
+"""The entries of :data:`PERTURBATIONS` meant for training."""
+HELD_OUT: tuple[str, ...] = tuple(name for name in PERTURBATIONS if name not in TRAINING_LOOKS)
+"""The held-out perturbations (``monopick eval --perturb``)."""
