@@ -76,3 +76,42 @@ def test_augment_benchmark_times_this_version_beside_another_versions_file(tmp_p
     rows = augment(["--batch-size", "4", "--image-size", "16", "--steps", "1", "--baseline", str(copy)])
     assert [r["version"].split()[0] for r in rows] == ["this", "baseline"]
     assert all(r["images_per_s"] > 0 and r["batch"] == [4, 6, 16, 16] for r in rows)
+
+
+def test_saliency_is_the_actions_derivative_by_finite_differences(rng):
+    import torch
+
+    from benchmarks.saliency import action_saliency
+    from monopick.rl.config import ModelConfig
+    from monopick.rl.networks import ActorCritic
+
+    torch.manual_seed(int(rng.integers(2**31)))
+    model = ActorCritic(ModelConfig(network="fast"), 7, image_size=32, state_dim=4, seed=int(rng.integers(999)))
+    obs = {"rgb": torch.randint(0, 256, (2, 3, 32, 32), dtype=torch.uint8), "cpe": torch.randn(2, 3)}
+    action = int(rng.integers(7))
+    saliency = action_saliency(model, obs, action)
+    assert saliency.shape == (2, 32, 32) and saliency.gt(0).any()
+    rgb = obs["rgb"].float()
+    for _ in range(4):
+        b, y, x = int(rng.integers(2)), int(rng.integers(32)), int(rng.integers(32))
+        total = 0.0
+        for c in range(3):  # central differences of one grey level, per channel; the saliency sums their sizes
+            up, down = rgb.clone(), rgb.clone()
+            up[b, c, y, x] += 0.5
+            down[b, c, y, x] -= 0.5
+            with torch.no_grad():
+                mu = [model.actor_mean(model.normalize_obs({**obs, "rgb": image}))[b, action] for image in (up, down)]
+            total += abs(float(mu[0] - mu[1]))
+        assert abs(float(saliency[b, y, x]) - total) <= 0.02 * total + 1e-6, (b, y, x)
+
+
+def test_saliency_cli_writes_the_tiles_of_the_asked_phase(tmp_path):
+    from PIL import Image
+
+    from benchmarks.saliency import main as saliency
+
+    out = tmp_path / "s.png"
+    args = ["--policy", "monopick/pretrained/paper-pixels.pt", "--phase", "far", "--num-envs", "2", "--steps", "2"]
+    result = saliency([*args, "--every", "1", "--tiles", "3", "--scale", "2", "--out", str(out)])
+    assert result["frames"] == 4 and 0.0 < result["top_share_median"] <= 1.0  # 2 envs far from the cube, 2 steps
+    assert Image.open(out).size == (2 * 128, 3 * 2 * 64)  # image beside saliency, 3 tiles, scale 2
