@@ -2,6 +2,7 @@
 without it, the held-out ranges outside the training ones, and the draws seeded, per world and saved with the env's
 state."""
 
+import dataclasses
 import math
 
 import pytest
@@ -162,6 +163,10 @@ def test_a_strength_scales_every_aspect_from_the_plain_scene_and_zero_renders_it
     assert off_fraction(first[2], plain.to(torch.int32)) == 0.0
     assert off_fraction(first[0], plain.to(torch.int32)) > 0.01
     f, p = full.appearance.tensors, part.appearance.tensors
+    configured = PickPlaceEnv(dataclasses.replace(cfg, appearance_strength=k))  # the same from the config
+    configured.reset()
+    for name, tensor in configured.appearance.tensors.items():
+        assert torch.equal(tensor, p[name]), name
     for name, neutral in (("zoom", 1.0), ("light_scale", 1.0), ("slot_tint", 1.0), ("noise", 0.0)):
         assert torch.allclose(p[name] - neutral, k * (f[name] - neutral), atol=1e-6), name
     assert torch.allclose(p["mount"][:, :3], k * f["mount"][:, :3], atol=1e-7)  # the offset
@@ -173,6 +178,8 @@ def test_a_strength_scales_every_aspect_from_the_plain_scene_and_zero_renders_it
     for bad in (-0.1, 1.5):
         with pytest.raises(ValueError, match="strength"):
             full.set_appearance_strength(bad)
+        with pytest.raises(ValueError, match="appearance_strength"):
+            dataclasses.replace(cfg, appearance_strength=bad).validate()
     with pytest.raises(ValueError, match="appearance is 'none'"):
         PickPlaceEnv(EnvConfig(num_envs=1, device="cpu", image_size=16)).set_appearance_strength(0.5)
 

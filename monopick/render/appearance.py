@@ -32,6 +32,7 @@ class Appearance:
         num_envs: N.
         seed: seeds every draw.
         device: the env's torch device.
+        strength: the first :attr:`strength`.
         share: chance (0..1] that a world's episode draws from ``spec``; the others render the plain scene.
     """
 
@@ -42,10 +43,11 @@ class Appearance:
         num_envs: int,
         seed: int,
         device: torch.device,
+        strength: float = 1.0,
         share: float = 1.0,
     ) -> None:
         self.spec, self.n, self.device, self.share = spec, num_envs, device, share
-        self.strength = 1.0
+        self.strength = strength
         """Share (0..1) of each drawn aspect's departure from the plain scene that the next draws keep (a widening
         schedule sets it; 0 draws the plain look, 1 the spec's ranges)."""
         self.generator = torch.Generator(device=device)

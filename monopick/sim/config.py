@@ -53,6 +53,9 @@ class EnvConfig:
     """Visual randomisation (``"train"``) or a held-out perturbation of the image, drawn per world at every episode
     start (:data:`monopick.render.perturbations.PERTURBATIONS`); ``"none"``: the benchmark scene. Needs
     ``renderer="warp"``."""
+    appearance_strength: float = 1.0
+    """Share (0..1) of each drawn aspect's departure from the benchmark scene (1: ``appearance``'s ranges; a widening
+    schedule, ``DaggerConfig.teacher_widen_at``, sets it as it goes)."""
     appearance_share: float = 1.0
     """Chance (0..1] that a world's episode draws from ``appearance``; the other episodes render the benchmark scene
     (plain worlds beside randomised ones, so that a fine-tune keeps fitting the scene it already solves)."""
@@ -272,6 +275,8 @@ class EnvConfig:
         looks = ("none", *PERTURBATIONS)
         if self.appearance not in looks:
             raise ValueError(f"EnvConfig.appearance must be one of {looks}, got {self.appearance!r}")
+        if not 0.0 <= self.appearance_strength <= 1.0:
+            raise ValueError(f"EnvConfig.appearance_strength must be in [0, 1], got {self.appearance_strength}")
         if not 0.0 < self.appearance_share <= 1.0:
             raise ValueError(f"EnvConfig.appearance_share must be in (0, 1], got {self.appearance_share}")
         if self.appearance != "none" and self.renderer != "warp":

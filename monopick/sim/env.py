@@ -124,7 +124,9 @@ class PickPlaceEnv:
             self.appearance = None
             if cfg.appearance != "none":
                 spec = PERTURBATIONS[cfg.appearance]
-                self.appearance = Appearance(self.camera.camera, spec, n, cfg.seed, self.device, cfg.appearance_share)
+                self.appearance = Appearance(
+                    self.camera.camera, spec, n, cfg.seed, self.device, cfg.appearance_strength, cfg.appearance_share
+                )
             self._articulations_per_world = self.model.articulation_count // n
             self._articulation_mask = wp.zeros(self.model.articulation_count, dtype=wp.bool)
             self._default_robot_q = wp.array(default_joint_q(cfg.scene), dtype=float)
