@@ -9,7 +9,9 @@ episode's flags so far: ``far`` (grip site over 5 cm from the white cube in xy, 
     python -m benchmarks.imitation_error ... --perturb mount --perturb-strength 0.05   # the student sees it
 
 Prints one JSON line per (policy, phase) and a markdown table: RMS error of the position part (3 numbers) and the
-rotation part (3), the gripper sign's agreement, and the share of steps in that phase.
+rotation part (3), the gripper sign's agreement, the share of steps in that phase, and where the expert's gripper is
+closed the 95th percentile of the student's gripper action (``closed_grip_p95``: near -1 it is sure, above 0 it
+opens the hand in more than 5 % of those steps).
 """
 
 from __future__ import annotations
@@ -50,10 +52,14 @@ def measure(policy: str, args: argparse.Namespace) -> list[dict]:
     sums = torch.zeros(len(PHASES), 4, dtype=torch.float64, device=env.device)  # pos sq, rot sq, grip agree, count
     grasped = torch.zeros(env.num_envs, dtype=torch.bool, device=env.device)
     aligned = torch.zeros_like(grasped)
+    closed_phases, closed_grips = [], []  # the student's gripper action wherever the expert's is closed
     obs = env.reset()
     for _ in range(args.steps):
         target, own = expert(obs), student(obs)
         phase = phase_of(obs["state"], grasped, aligned)
+        closed = target[:, 6] < 0
+        closed_phases.append(phase[closed])
+        closed_grips.append(own[closed, 6])
         error = (own - target).double()
         row = torch.stack(
             (
@@ -70,9 +76,11 @@ def measure(policy: str, args: argparse.Namespace) -> list[dict]:
         grasped = info["grasped"].bool() & ~done
         aligned = info["lifted_aligned"].bool() & ~done
     total = float(sums[:, 3].sum())
+    closed_phase, closed_grip = torch.cat(closed_phases), torch.cat(closed_grips).double()
     rows = []
     for i, name in enumerate(PHASES):
         n = float(sums[i, 3])
+        grips = closed_grip[closed_phase == i]
         rows.append(
             {
                 "benchmark": "imitation_error",
@@ -83,6 +91,7 @@ def measure(policy: str, args: argparse.Namespace) -> list[dict]:
                 "pos_rms": round(float((sums[i, 0] / max(n, 1) / 3) ** 0.5), 4),
                 "rot_rms": round(float((sums[i, 1] / max(n, 1) / 3) ** 0.5), 4),
                 "gripper_agree": round(float(sums[i, 2] / max(n, 1)), 3),
+                "closed_grip_p95": round(float(grips.quantile(0.95)), 2) if grips.numel() else None,
             }
         )
     return rows
@@ -102,7 +111,7 @@ def main() -> None:
     if args.perturb_strength is not None and args.perturb is None:
         parser.error("--perturb-strength needs --perturb")
     rows = [row for policy in args.policy for row in measure(policy, args)]
-    report(rows, ("policy", "perturb", "phase", "share", "pos_rms", "rot_rms", "gripper_agree"))
+    report(rows, ("policy", "perturb", "phase", "share", "pos_rms", "rot_rms", "gripper_agree", "closed_grip_p95"))
 
 
 if __name__ == "__main__":

@@ -22,12 +22,14 @@ from .training.expert import ScriptedExpert
 Policy = Callable[[dict[str, torch.Tensor]], torch.Tensor]
 BUILT_IN = ("expert", "random", "zero")
 PRETRAINED_DIR = Path(__file__).parent / "pretrained"
-PRETRAINED = ("paper-state.pt", "paper-pixels.pt", "ppo-state.pt", "paper-pixels-robust.pt")
+PRETRAINED = ("paper-state.pt", "paper-pixels.pt", "ppo-state.pt", "paper-pixels-robust.pt", "paper-pixels-camera.pt")
 """The policies shipped in ``monopick/pretrained`` (``monopick eval --pretrained``): the privileged state baseline
 and the eye-in-hand pixel policy, both distilled by DAgger (``monopick train --preset paper-state`` /
 ``paper-pixels``), PPO from scratch on the state (``--preset ppo-state``; every PPO file's name begins ``ppo-``),
 and the pixel policy fine-tuned with photometric augmentation (``--preset paper-pixels-robust-cpu --init-policy
-monopick/pretrained/paper-pixels.pt``), for scenes lit or coloured otherwise."""
+monopick/pretrained/paper-pixels.pt``), for scenes lit or coloured otherwise, and that one fine-tuned further under
+the renderer's zooms and camera-mount offsets (``--preset paper-pixels-camera-cpu``), for a camera a few millimetres
+off its mount."""
 
 
 def pretrained_paths() -> list[Path]:

@@ -36,6 +36,9 @@ def test_imitation_error_is_zero_for_the_expert_itself_and_not_for_a_zero_policy
         assert expert[phase]["pos_rms"] == 0.0 and expert[phase]["rot_rms"] == 0.0
         assert expert[phase]["gripper_agree"] == 1.0
     assert zero["far"]["pos_rms"] > 0.05  # the expert moves at speed while far from the cube
+    closing = [p for p in reached if expert[p]["closed_grip_p95"] is not None]
+    assert closing and all(expert[p]["closed_grip_p95"] == -1.0 for p in closing)  # 40 steps close the hand
+    assert all(zero[p]["closed_grip_p95"] == 0.0 for p in closing)
 
 
 def test_imitation_error_scores_the_student_on_the_perturbed_images(rng):

@@ -217,3 +217,19 @@ PRESETS["paper-pixels-robust-cpu"] = {
     },
     "iterations": 600,
 }
+PRESETS["paper-pixels-camera-cpu"] = {
+    "doc": "paper-pixels-robust-cpu under the renderer's camera geometry (issue #31): half of the episodes drawn with "
+    "a quarter of the training zooms and mount offsets (appearance train_camera at strength 0.25: <= 1 %, <= 1 mm, "
+    "<= 0.25 deg), the other half plain, so that the student stops reading the gripper's state off the exact pixels "
+    "of the finger it sees (at the full training offsets the CPU run lost a third of its grasps); --init-policy "
+    "monopick/pretrained/paper-pixels-robust.pt --max-minutes 45 made the shipped paper-pixels-camera.pt "
+    "(benchmarks/RESULTS.md)",
+    "env": {
+        **PRESETS["paper-pixels-robust-cpu"]["env"],
+        "appearance": "train_camera",
+        "appearance_strength": 0.25,
+        "appearance_share": 0.5,
+    },
+    "ppo": dict(PRESETS["paper-pixels-robust-cpu"]["ppo"]),
+    "iterations": 600,
+}
