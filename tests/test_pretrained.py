@@ -45,3 +45,13 @@ def test_eval_pretrained_tables_the_expert_and_every_shipped_policy(tmp_path):
     rows = json.loads((tmp_path / "table.json").read_text())["rows"]
     assert [r["policy"].split("/")[-1] for r in rows] == ["expert", *PRETRAINED]
     assert all(r["episodes"] == 2 for r in rows)
+
+
+def test_an_evaluation_chooses_the_appearance_not_the_policys_training_run():
+    from monopick.policy import PRETRAINED_DIR, trained_env_settings
+    from monopick.training.checkpoints import POLICY_FORMAT, load_checkpoint
+
+    path = PRETRAINED_DIR / "paper-pixels-camera.pt"
+    saved = load_checkpoint(path, kind=POLICY_FORMAT)["env_config"]
+    assert (saved["appearance"], saved["appearance_strength"], saved["appearance_share"]) == ("train_camera", 0.25, 0.5)
+    assert not [k for k in trained_env_settings(str(path)) if k.startswith("appearance")]
