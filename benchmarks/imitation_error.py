@@ -17,6 +17,7 @@ opens the hand in more than 5 % of those steps).
 from __future__ import annotations
 
 import argparse
+from collections.abc import Iterator
 
 import torch
 
@@ -40,6 +41,25 @@ def phase_of(state: torch.Tensor, grasped: torch.Tensor, aligned: torch.Tensor) 
     return torch.where(aligned, 3, phase)
 
 
+Rollout = Iterator[tuple[int, dict[str, torch.Tensor], torch.Tensor, torch.Tensor]]
+
+
+def expert_rollout(env: PickPlaceEnv, steps: int) -> Rollout:
+    """The scripted expert drives every env of ``env`` for ``steps`` steps: yields ``(step, obs, expert action (N, 7),
+    phase index into :data:`PHASES` (N,))`` before each step is taken."""
+    expert = ScriptedExpert(env)
+    grasped = torch.zeros(env.num_envs, dtype=torch.bool, device=env.device)
+    aligned = torch.zeros_like(grasped)
+    obs = env.reset()
+    for step in range(steps):
+        target = expert(obs)
+        yield step, obs, target, phase_of(obs["state"], grasped, aligned)
+        obs, _, terminated, truncated, info = env.step(target)
+        done = (terminated | truncated).bool()
+        grasped = info["grasped"].bool() & ~done
+        aligned = info["lifted_aligned"].bool() & ~done
+
+
 def measure(policy: str, args: argparse.Namespace) -> list[dict]:
     size = args.image_size or trained_image_size(policy) or 64
     look = args.perturb or "none"
@@ -48,15 +68,11 @@ def measure(policy: str, args: argparse.Namespace) -> list[dict]:
     )
     if args.perturb_strength is not None:
         env.set_appearance_strength(args.perturb_strength)
-    expert, student = ScriptedExpert(env), make_policy(policy, env)
+    student = make_policy(policy, env)
     sums = torch.zeros(len(PHASES), 4, dtype=torch.float64, device=env.device)  # pos sq, rot sq, grip agree, count
-    grasped = torch.zeros(env.num_envs, dtype=torch.bool, device=env.device)
-    aligned = torch.zeros_like(grasped)
     closed_phases, closed_grips = [], []  # the student's gripper action wherever the expert's is closed
-    obs = env.reset()
-    for _ in range(args.steps):
-        target, own = expert(obs), student(obs)
-        phase = phase_of(obs["state"], grasped, aligned)
+    for _, obs, target, phase in expert_rollout(env, args.steps):
+        own = student(obs)
         closed = target[:, 6] < 0
         closed_phases.append(phase[closed])
         closed_grips.append(own[closed, 6])
@@ -71,10 +87,6 @@ def measure(policy: str, args: argparse.Namespace) -> list[dict]:
             1,
         )
         sums.index_add_(0, phase, row)
-        obs, _, terminated, truncated, info = env.step(target)
-        done = (terminated | truncated).bool()
-        grasped = info["grasped"].bool() & ~done
-        aligned = info["lifted_aligned"].bool() & ~done
     total = float(sums[:, 3].sum())
     closed_phase, closed_grip = torch.cat(closed_phases), torch.cat(closed_grips).double()
     rows = []

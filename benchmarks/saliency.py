@@ -16,12 +16,11 @@ import numpy as np
 import torch
 from PIL import Image
 
-from benchmarks.imitation_error import PHASES, phase_of
+from benchmarks.imitation_error import PHASES, expert_rollout
 from monopick import EnvConfig, PickPlaceEnv
 from monopick.policy import load_actor_critic
 from monopick.rl.networks import ActorCritic
 from monopick.sim.frames import FrameHistory
-from monopick.training.expert import ScriptedExpert
 
 
 def action_saliency(model: ActorCritic, obs: dict[str, torch.Tensor], action: int) -> torch.Tensor:
@@ -45,18 +44,13 @@ def collect(args: argparse.Namespace) -> tuple[list[np.ndarray], list[float]]:
     frame the share of its saliency in its ``args.top`` most salient pixels."""
     model, cfg, size = load_actor_critic(args.policy)
     env = PickPlaceEnv(EnvConfig(num_envs=args.num_envs, device="cpu", seed=args.seed, image_size=size))
-    expert = ScriptedExpert(env)
     history = FrameHistory(cfg.frame_stack, env.obs["rgb"], cfg.frame_stride) if cfg.frame_stack > 1 else None
-    grasped = torch.zeros(env.num_envs, dtype=torch.bool)
-    aligned = torch.zeros_like(grasped)
     wanted = PHASES.index(args.phase)
     tiles, shares = [], []
-    obs = env.reset()
-    for step in range(args.steps):
-        target = expert(obs)
+    for step, obs, _, phase in expert_rollout(env, args.steps):
         stacked = history.stack(obs) if history is not None else obs
         if step % args.every == 0:
-            chosen = phase_of(obs["state"], grasped, aligned) == wanted
+            chosen = phase == wanted
             if chosen.any():
                 saliency = action_saliency(model, stacked, args.action)
                 for i in chosen.nonzero().flatten().tolist():
@@ -65,10 +59,6 @@ def collect(args: argparse.Namespace) -> tuple[list[np.ndarray], list[float]]:
                     if len(tiles) < args.tiles:
                         image = obs["rgb"][i].permute(1, 2, 0).numpy()
                         tiles.append(np.concatenate((image, overlay(image, saliency[i].numpy())), 1))
-        obs, _, terminated, truncated, info = env.step(target)
-        done = (terminated | truncated).bool()
-        grasped = info["grasped"].bool() & ~done
-        aligned = info["lifted_aligned"].bool() & ~done
     return tiles, shares
 
 
