@@ -118,3 +118,30 @@ def test_saliency_cli_writes_the_tiles_of_the_asked_phase(tmp_path):
     result = saliency([*args, "--every", "1", "--tiles", "3", "--scale", "2", "--out", str(out)])
     assert result["frames"] == 4 and 0.0 < result["top_share_median"] <= 1.0  # 2 envs far from the cube, 2 steps
     assert Image.open(out).size == (2 * 128, 3 * 2 * 64)  # image beside saliency, 3 tiles, scale 2
+
+
+def test_hand_off_takes_exactly_the_handed_part_from_the_expert(rng):
+    import torch
+
+    from benchmarks.hand_off import PARTS, handed_off
+
+    own, expert = (torch.as_tensor(rng.uniform(-1, 1, (5, 7)), dtype=torch.float32) for _ in range(2))
+    kept = own.clone()
+    for part, columns in PARTS.items():
+        action = handed_off(lambda obs: own, lambda obs: expert, part)({})
+        taken = torch.zeros(7, dtype=torch.bool)
+        taken[columns] = True
+        assert torch.equal(action[:, taken], expert[:, taken]) and torch.equal(action[:, ~taken], own[:, ~taken])
+    assert torch.equal(own, kept)  # the student's own tensor is not written
+
+
+def test_hand_off_of_every_number_is_the_expert_and_of_none_the_student():
+    from benchmarks.hand_off import measure
+
+    seed = 5
+    zero = {row["expert_sets"]: row for row in measure("zero", ["none", "all"], 2, "cpu", seed, renderer="none")}
+    (expert,) = measure("expert", ["none"], 2, "cpu", seed, renderer="none")
+    assert zero["none"]["grasp"] == 0 and zero["none"]["failures"] == "never_grasped 2"
+    assert expert["stack"] == 2
+    keys = ("grasp", "lift_align", "stack", "mean_steps", "mean_reward")
+    assert {k: zero["all"][k] for k in keys} == {k: expert[k] for k in keys}

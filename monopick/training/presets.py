@@ -217,19 +217,37 @@ PRESETS["paper-pixels-robust-cpu"] = {
     },
     "iterations": 600,
 }
-PRESETS["paper-pixels-camera-cpu"] = {
-    "doc": "paper-pixels-robust-cpu under the renderer's camera geometry (issue #31): half of the episodes drawn with "
-    "a quarter of the training zooms and mount offsets (appearance train_camera at strength 0.25: <= 1 %, <= 1 mm, "
-    "<= 0.25 deg), the other half plain, so that the student stops reading the gripper's state off the exact pixels "
-    "of the finger it sees (at the full training offsets the CPU run lost a third of its grasps); --init-policy "
-    "monopick/pretrained/paper-pixels-robust.pt --max-minutes 45 made the shipped paper-pixels-camera.pt "
-    "(benchmarks/RESULTS.md)",
+PRESETS["paper-pixels-camera"] = {
+    "doc": "paper-pixels-robust under the renderer's camera geometry alone (issue #31): DAgger from "
+    "paper-pixels-robust.pt (pass --init-policy), half of the episodes drawn with a quarter of the training zooms and "
+    "mount offsets (appearance train_camera at strength 0.25: <= 1 %, <= 1 mm, <= 0.25 deg), the other half plain, "
+    "so that the student stops reading the gripper's state off the exact pixels of the finger it sees; no geometric "
+    "augmentation and no widening schedule (the renderer moves the camera), photometric augmentation of half of "
+    "each minibatch, the lr falling to a tenth over 450 iterations; 2048 GPU envs (on 2 CPU cores: "
+    "paper-pixels-camera-cpu; --env appearance_strength=1 for the full training offsets)",
     "env": {
-        **PRESETS["paper-pixels-robust-cpu"]["env"],
+        **PRESETS["paper-pixels-robust"]["env"],
         "appearance": "train_camera",
         "appearance_strength": 0.25,
         "appearance_share": 0.5,
     },
+    "ppo": {
+        **PRESETS["paper-pixels-robust"]["ppo"],
+        "augment_shift": 0.0,
+        "augment_rotate_deg": 0.0,
+        "augment_zoom": 0.0,
+        "teacher_widen_at": 0.0,
+        "teacher_lr_decay": 450,
+        "teacher_lr_final": 0.1,
+    },
+    "iterations": 600,
+}
+PRESETS["paper-pixels-camera-cpu"] = {
+    "doc": "paper-pixels-camera on the CPU: 128 envs, the dataset and minibatches scaled to them (at the full "
+    "training offsets the CPU run lost a third of its grasps); --init-policy "
+    "monopick/pretrained/paper-pixels-robust.pt --max-minutes 45 made the shipped paper-pixels-camera.pt "
+    "(benchmarks/RESULTS.md)",
+    "env": {**PRESETS["paper-pixels-camera"]["env"], "num_envs": 128, "device": "cpu"},
     "ppo": dict(PRESETS["paper-pixels-robust-cpu"]["ppo"]),
     "iterations": 600,
 }
