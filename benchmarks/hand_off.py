@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Sequence
+from pathlib import Path
 
 import torch
 
@@ -86,6 +87,37 @@ def measure(
     return rows
 
 
+def plot_rows(rows: Sequence[dict], path: str | Path) -> Path:
+    """Bars of stacks (dark) and grasps (light) of ``episodes`` per row, grouped by policy and perturbation, one bar
+    per part handed to the expert; written to ``path`` (PNG)."""
+    from monopick.training.plots import pyplot
+
+    plt = pyplot()
+    groups = list(dict.fromkeys((Path(r["policy"]).stem, r["perturb"]) for r in rows))
+    parts = list(dict.fromkeys(r["expert_sets"] for r in rows))
+    width = 0.8 / len(parts)
+    fig, ax = plt.subplots(figsize=(max(6.0, 1.6 * len(groups) * len(parts) / 2), 4.0))
+    for j, part in enumerate(parts):
+        for i, group in enumerate(groups):
+            row = next(
+                (r for r in rows if (Path(r["policy"]).stem, r["perturb"]) == group and r["expert_sets"] == part), None
+            )
+            if row is None:
+                continue
+            x = i + (j - (len(parts) - 1) / 2) * width
+            ax.bar(x, row["grasp"], width * 0.9, color=f"C{j}", alpha=0.3)
+            ax.bar(x, row["stack"], width * 0.9, color=f"C{j}", label=f"expert sets: {part}" if i == 0 else None)
+            ax.text(x, row["stack"] + 1, str(row["stack"]), ha="center", va="bottom", fontsize=7)
+    ax.set_xticks(range(len(groups)), [f"{name}\n{look}" for name, look in groups], fontsize=8)
+    ax.set_ylabel(f"of {rows[0]['episodes']} episodes: stacks (grasps light)")
+    ax.set_title("the student's action with one part set by the scripted expert (benchmarks.hand_off)", fontsize=9)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return Path(path)
+
+
 def main(argv: Sequence[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--policy", nargs="+", required=True, help="policy.pt files (or zero / random)")
@@ -96,6 +128,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--perturb", choices=HELD_OUT, default=None, help="the student sees this perturbation")
     parser.add_argument("--perturb-strength", type=unit_float, default=None, help="of --perturb, in [0, 1]")
+    parser.add_argument("--plot", default=None, help="also write the rows as a bar chart to this PNG")
     args = parser.parse_args(argv)
     if args.perturb_strength is not None and args.perturb is None:
         parser.error("--perturb-strength needs --perturb")
@@ -108,6 +141,8 @@ def main(argv: Sequence[str] | None = None) -> None:
         for row in measure(policy, args.part, args.episodes, args.device, args.seed, *look)
     ]
     report(rows, ("policy", "perturb", "expert_sets", "grasp", "lift_align", "stack", "mean_steps", "failures"))
+    if args.plot:
+        print(f"plot: {plot_rows(rows, args.plot)}")
 
 
 if __name__ == "__main__":

@@ -145,3 +145,18 @@ def test_hand_off_of_every_number_is_the_expert_and_of_none_the_student():
     assert expert["stack"] == 2
     keys = ("grasp", "lift_align", "stack", "mean_steps", "mean_reward")
     assert {k: zero["all"][k] for k in keys} == {k: expert[k] for k in keys}
+
+
+def test_hand_off_plot_draws_every_row_and_tolerates_a_missing_one(tmp_path):
+    from PIL import Image
+
+    from benchmarks.hand_off import plot_rows
+
+    def row(policy, look, part, stack):
+        return {"policy": policy, "perturb": look, "expert_sets": part, "grasp": stack + 3, "stack": stack,
+                "episodes": 9}  # fmt: skip
+
+    rows = [row("a/p.pt", "mount", "none", 1), row("a/p.pt", "mount", "arm", 7), row("b/q.pt", "zoom", "none", 2)]
+    path = plot_rows(rows, tmp_path / "bars.png")
+    width, height = Image.open(path).size
+    assert width >= 600 and height > 300
