@@ -197,6 +197,16 @@ PRESETS["paper-pixels-robust"] = {
     },
     "iterations": 600,
 }
+_PHOTOMETRIC_DECAYING: dict[str, Any] = {
+    "augment_shift": 0.0,
+    "augment_rotate_deg": 0.0,
+    "augment_zoom": 0.0,
+    "teacher_widen_at": 0.0,
+    "teacher_lr_decay": 450,
+    "teacher_lr_final": 0.1,
+}
+"""What paper-pixels-robust-cpu and paper-pixels-camera change in paper-pixels-robust's learner: photometric
+augmentation only, no widening schedule, the lr falling to a tenth over 450 iterations."""
 PRESETS["paper-pixels-robust-cpu"] = {
     "doc": "paper-pixels-robust on the CPU: 128 envs, the dataset and minibatches scaled to them, the plain scene and "
     "photometric augmentation of half of each minibatch only (under the training appearance the student lost every "
@@ -206,14 +216,9 @@ PRESETS["paper-pixels-robust-cpu"] = {
     "env": {**PRESETS["paper-pixels-robust"]["env"], "num_envs": 128, "device": "cpu", "appearance": "none"},
     "ppo": {
         **PRESETS["paper-pixels-robust"]["ppo"],
+        **_PHOTOMETRIC_DECAYING,
         "teacher_buffer": 32768,
         "num_minibatches": 4,
-        "augment_shift": 0.0,
-        "augment_rotate_deg": 0.0,
-        "augment_zoom": 0.0,
-        "teacher_widen_at": 0.0,
-        "teacher_lr_decay": 450,
-        "teacher_lr_final": 0.1,
     },
     "iterations": 600,
 }
@@ -233,12 +238,7 @@ PRESETS["paper-pixels-camera"] = {
     },
     "ppo": {
         **PRESETS["paper-pixels-robust"]["ppo"],
-        "augment_shift": 0.0,
-        "augment_rotate_deg": 0.0,
-        "augment_zoom": 0.0,
-        "teacher_widen_at": 0.0,
-        "teacher_lr_decay": 450,
-        "teacher_lr_final": 0.1,
+        **_PHOTOMETRIC_DECAYING,
     },
     "iterations": 600,
 }
