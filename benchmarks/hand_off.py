@@ -18,10 +18,10 @@ from pathlib import Path
 import torch
 
 from benchmarks.common import report
-from monopick import EnvConfig, PickPlaceEnv
+from monopick import PickPlaceEnv
 from monopick.cli_args import unit_float
 from monopick.evaluate import run_episodes
-from monopick.policy import Policy, make_policy, trained_env_settings, trained_image_size
+from monopick.policy import Policy, make_policy, policy_env_config
 from monopick.render.perturbations import HELD_OUT
 from monopick.training.expert import ScriptedExpert
 
@@ -65,17 +65,8 @@ def measure(
     same draw; ``env_settings`` go to :class:`EnvConfig` (e.g. ``renderer="none"`` for a state policy)."""
     rows = []
     for part in parts:
-        cfg = EnvConfig(
-            **{
-                **trained_env_settings(policy),
-                "num_envs": min(episodes, 256),
-                "device": device,
-                "seed": seed,
-                "image_size": trained_image_size(policy) or 64,
-                "appearance": perturb or "none",
-                **env_settings,
-            }
-        )
+        run = {"num_envs": min(episodes, 256), "device": device, "seed": seed, "appearance": perturb or "none"}
+        cfg = policy_env_config(policy, **{**run, **env_settings})
         env = PickPlaceEnv(cfg)
         if perturb is not None and strength is not None:
             env.set_appearance_strength(strength)

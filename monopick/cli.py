@@ -14,28 +14,27 @@ from tqdm import tqdm
 
 from .cli_args import in_flag_words, non_negative_int, positive_int, unit_float
 from .evaluate import PAPER_ROWS, FailureRecorder, markdown_table, run_episodes
-from .policy import BUILT_IN, PRETRAINED_DIR, make_policy, pretrained_paths, trained_env_settings, trained_image_size
+from .policy import BUILT_IN, DEFAULT_IMAGE_SIZE, PRETRAINED_DIR, make_policy, policy_env_config, pretrained_paths
 from .render.perturbations import HELD_OUT
 from .render.viz import mosaic, save_png
 from .sim.buffers import PHASE_FLAGS
-from .sim.config import PHYSICS_BACKENDS, EnvConfig
+from .sim.config import PHYSICS_BACKENDS
 from .sim.env import PickPlaceEnv
 from .sim.video import EpisodeVideo
-
-DEFAULT_IMAGE_SIZE = 64
 
 
 def run_demo(args: argparse.Namespace) -> dict:
     """Run one episode in every env with the chosen policy; return the phase counts and write mosaics."""
-    task = trained_env_settings(args.policy)
+    length = {}
     if args.episode_length is not None:
-        task.update(episode_length=args.episode_length, policy_rate=None)  # a step count replaces the seconds
-    cfg = EnvConfig(
-        **task,
+        length = {"episode_length": args.episode_length, "policy_rate": None}  # a step count replaces the seconds
+    cfg = policy_env_config(
+        args.policy,
+        args.image_size,
+        **length,
         num_envs=args.num_envs,
         device=args.device,
         seed=args.seed,
-        image_size=args.image_size or trained_image_size(args.policy) or DEFAULT_IMAGE_SIZE,
         renderer=args.renderer,
         physics_backend=args.physics,
     )
@@ -107,12 +106,12 @@ def run_eval(args: argparse.Namespace) -> list[dict]:
     if strength is not None and not args.perturb:
         raise ValueError("--perturb-strength scales the --perturb perturbations: name at least one")
     for index, (name, look) in enumerate((name, look) for name in names for look in looks):
-        cfg = EnvConfig(
-            **trained_env_settings(name),
+        cfg = policy_env_config(
+            name,
+            args.image_size,
             num_envs=args.num_envs or min(args.episodes, 256),
             device=args.device,
             seed=args.seed,
-            image_size=args.image_size or trained_image_size(name) or DEFAULT_IMAGE_SIZE,
             renderer=args.renderer,
             physics_backend=args.physics,
             appearance=look,
@@ -162,12 +161,12 @@ def run_export_usd(args: argparse.Namespace) -> None:
     worlds = [int(w) for w in args.worlds.split(",") if w.strip()]
     if not worlds or min(worlds) < 0:
         raise ValueError(f"--worlds must list world indices >= 0, got {args.worlds!r}")
-    cfg = EnvConfig(
-        **trained_env_settings(args.policy),
+    cfg = policy_env_config(
+        args.policy,
+        args.image_size,
         num_envs=max(worlds) + 1,
         device=args.device,
         seed=args.seed,
-        image_size=args.image_size or trained_image_size(args.policy) or DEFAULT_IMAGE_SIZE,
         renderer=args.renderer,
         physics_backend=args.physics,
     )

@@ -14,6 +14,7 @@ import torch
 from .kernels.observe import STATE_DIM
 from .rl.config import ModelConfig
 from .rl.networks import ActorCritic
+from .sim.config import EnvConfig
 from .sim.env import ACTION_DIM, PickPlaceEnv
 from .sim.frames import FrameHistory
 from .training.checkpoints import POLICY_FORMAT, learner_config, load_checkpoint, network_weights
@@ -65,6 +66,18 @@ def trained_env_settings(name: str | None) -> dict:
         return {}
     saved = load_checkpoint(name, kind=POLICY_FORMAT).get("env_config", {})
     return {k: (tuple(v) if isinstance(v, list) else v) for k, v in saved.items() if k not in RUN_FIELDS}
+
+
+DEFAULT_IMAGE_SIZE = 64
+"""Camera image side [px] for policies that do not bring their own (built-in ones, state policies)."""
+
+
+def policy_env_config(name: str | None, image_size: int | None = None, **settings) -> EnvConfig:
+    """The env config to run policy ``name`` in: the task it learned (:func:`trained_env_settings`) with ``settings``
+    (the run's: ``num_envs``, ``device``, ``seed``, ``renderer``, ``appearance`` ...) over it, at ``image_size``, else
+    the size it was trained on, else :data:`DEFAULT_IMAGE_SIZE`."""
+    size = image_size or trained_image_size(name) or DEFAULT_IMAGE_SIZE
+    return EnvConfig(**{**trained_env_settings(name), **settings, "image_size": size})
 
 
 def load_actor_critic(path: str | Path) -> tuple[ActorCritic, ModelConfig, int]:
