@@ -30,7 +30,9 @@ Two launches:
    the ray (golden-section search: it is quasi-convex for a convex shape);
 2. :func:`soft_shade` (differentiable): per pixel, coverage, shading and compositing of those layers as functions of
    the camera pose, the shape poses and the shape colours. Its gradient takes ``t*`` as fixed, which is exact at
-   the minimiser (the envelope theorem: ``d/dθ min_t f(t, θ) = ∂f/∂θ`` at ``t*``).
+   the minimiser (the envelope theorem: ``d/dθ min_t f(t, θ) = ∂f/∂θ`` at ``t*``) for the coverage; what else
+   depends on where the ray passes (a curved shape's normal, a box's light) is an explicit function of the ray and
+   the pose (:func:`near_miss_normal`, :func:`box_miss_distance`), which moves as ``t*`` moves.
 
 Soft shapes: box, sphere, capsule, straight cylinder (exact SDFs).
 """
@@ -323,6 +325,38 @@ def cylinder_inside_gap(size: wp.vec3, pose: wp.transform, o: wp.vec3, d: wp.vec
 
 
 @wp.func
+def box_miss_distance(size: wp.vec3, pose: wp.transform, o: wp.vec3, d: wp.vec3, t_star: float) -> float:
+    """Where [m along the ray] a ray that passes a box comes closest to it in pixels, as an explicit function of the
+    ray and the pose: the ``t*`` of :func:`gap_minimiser`, found again. Beyond two of the box's face planes the
+    gap is the distance to an edge's line over ``t``, ``|A u + B|`` in ``u = 1 / t`` (beyond three, to a corner's
+    point), least at ``u = -A.B / |A|^2``; the light at a near miss depends on where along the edge the ray passes
+    (:func:`box_light` blends faces by the distance to their edges), and a point at a fixed ``t*`` would miss how
+    ``t*`` moves with the pose. Elsewhere (beside a face: a minimiser at the chord's end), ``t_star`` itself."""
+    lo = to_shape(pose, o)
+    ld = wp.quat_rotate_inv(wp.transform_get_rotation(pose), d)
+    p = lo + ld * t_star
+    corner = wp.vec3(0.0, 0.0, 0.0)
+    along = wp.vec3(0.0, 0.0, 0.0)
+    beyond = int(0)
+    for k in range(3):
+        if wp.abs(p[k]) > size[k]:
+            corner[k] = wp.sign(p[k]) * size[k]
+            beyond += 1
+        else:
+            along[k] = 1.0
+    big_a = lo - corner
+    big_b = ld
+    if beyond == 2:  # the edge's line: the components across it
+        big_a = wp.cross(big_a, along)
+        big_b = wp.cross(big_b, along)
+    t = t_star
+    ab = wp.dot(big_a, big_b)
+    if beyond >= 2 and ab < 0.0:
+        t = -wp.dot(big_a, big_a) / ab
+    return t
+
+
+@wp.func
 def ray_chord(geo_type: int, size: wp.vec3, pose: wp.transform, o: wp.vec3, d: wp.vec3, widen_per_m: float):
     """The part ``[lo, hi]`` of the ray inside the shape's bounding sphere widened by ``widen_per_m`` per metre of
     depth (``hi < lo`` where it misses)."""
@@ -577,6 +611,8 @@ def soft_shade(
                 # Its depth: t* moved as its centre moves along the ray (t_shade holds where the centre was).
                 t_depth = t_cover + wp.dot(wp.transform_get_translation(pose) - o, d) - t_shade
                 t_shade = t_cover
+                if geo_type == GEO_BOX:
+                    t_shade = box_miss_distance(size, pose, o, d, t_cover)
                 alpha = 0.5 * soft_falloff(m_px, edge_px_in, cutoff)
             else:  # a hit, found again as a function of the poses, so that its depth and shading differentiate
                 if t_cover < 0.0:  # near its silhouette

@@ -151,7 +151,8 @@ def test_shaded_pixels_differentiate_as_central_differences_say(rng):
     the body poses, camera poses and colours against a central difference of 3e-4. A lit image has points where it
     is not smooth (the Lambert kink where a surface turns from the light; a curved surface's normal just inside its
     silhouette, which turns like the square root of the distance in), and a step that straddles one sees a slope the
-    gradient has on neither side: 90 % of the pixels that change must agree within 2 %, and a wrong gradient fails."""
+    gradient has on neither side: 95 % of the pixels that change must agree within 2 %, and a wrong gradient fails.
+    (A box's light at a near miss taken where the search left ``t*``, not where ``t*`` moves, failed 90 %.)"""
     model, body_q, cams = _random_scene(rng, kinds=("sphere", "capsule", "box"))
     camera = SoftCamera(RayCastCamera(model, 24, 20, fov_deg=60.0))
     params = [body_q, cams, camera.base_colors.clone()]
@@ -175,7 +176,7 @@ def test_shaded_pixels_differentiate_as_central_differences_say(rng):
         analytic = sum((g.double() * v.double()).sum() for g, v in zip(grads, directions, strict=True)).item()
         agree += abs(analytic - numeric[pixel].item()) < 0.02 * abs(numeric[pixel].item()) + 1e-3
         wrong += abs(1.2 * analytic - numeric[pixel].item()) < 0.02 * abs(numeric[pixel].item()) + 1e-3
-    assert len(picked) >= 20 and agree >= 0.9 * len(picked) and wrong < 0.5 * len(picked), (agree, wrong, len(picked))
+    assert len(picked) >= 20 and agree >= 0.95 * len(picked) and wrong < 0.5 * len(picked), (agree, wrong, len(picked))
 
 
 def test_colour_gradients_are_exact_and_the_bridge_refuses_what_it_cannot_do(rng):
