@@ -146,14 +146,16 @@ def test_gradients_match_central_differences_and_a_wrong_one_is_caught(rng):
     assert sorted(directional_check(wrong_loss_of, [body_q, cams, colors], rng, tries=8))[3] > 0.02  # it can fail
 
 
-def test_shaded_pixels_differentiate_as_central_differences_say(rng):
+@pytest.mark.parametrize("kinds", [("sphere", "capsule", "box"), ("box",) * 4], ids=["curved-and-box", "boxes"])
+def test_shaded_pixels_differentiate_as_central_differences_say(rng, kinds):
     """Shading too (a directional light): pixel by pixel, the derivative of the colour along a random direction of
     the body poses, camera poses and colours against a central difference of 3e-4. A lit image has points where it
     is not smooth (the Lambert kink where a surface turns from the light; a curved surface's normal just inside its
     silhouette, which turns like the square root of the distance in), and a step that straddles one sees a slope the
     gradient has on neither side: 95 % of the pixels that change must agree within 2 %, and a wrong gradient fails.
-    (A box's light at a near miss taken where the search left ``t*``, not where ``t*`` moves, failed 90 %.)"""
-    model, body_q, cams = _random_scene(rng, kinds=("sphere", "capsule", "box"))
+    (A box's light at a near miss taken where the search left ``t*``, not where ``t*`` moves, failed this on 5 of
+    12 scenes of boxes.)"""
+    model, body_q, cams = _random_scene(rng, kinds=kinds)
     camera = SoftCamera(RayCastCamera(model, 24, 20, fov_deg=60.0))
     params = [body_q, cams, camera.base_colors.clone()]
     directions = [torch.as_tensor(rng.normal(size=p.shape), dtype=torch.float32) for p in params]
