@@ -206,13 +206,17 @@ def test_grasped_starts_hold_the_cube_in_the_closed_gripper_and_leave_the_other_
 @pytest.mark.parametrize("gripper", ["binary", "position"])
 def test_stack_starts_put_the_cube_in_the_hand_over_the_purple_one_and_opening_then_rising_stacks(rng, gripper):
     seed = int(rng.integers(1000))
-    settings = dict(num_envs=16, device="cpu", seed=seed, renderer="none", grasped_starts=0.25, gripper=gripper)
+    # Each world draws its start alone (stacked 1/2, grasped only 1/4): 64 worlds hold both kinds in the shares
+    # asked below but for ~1e-6 of the draws (16 worlds missed them 1.4 % of the time: 0.75^16 with no grasp only).
+    worlds = 64
+    settings = dict(num_envs=worlds, device="cpu", seed=seed, renderer="none", grasped_starts=0.25, gripper=gripper)
     plain = PickPlaceEnv(EnvConfig(**settings))
     env = PickPlaceEnv(EnvConfig(**settings, stack_starts=0.5))
     obs_plain, obs = plain.reset(), env.reset()
     stacked = env.buffers.counters["start_stacked"].clone()
     grasped = env.buffers.counters["start_grasped"].clone()
-    assert 3 <= int(stacked.sum()) <= 13 and torch.all(grasped[stacked]) and int((grasped & ~stacked).sum()) >= 1
+    assert 3 * worlds // 16 <= int(stacked.sum()) <= 13 * worlds // 16 and torch.all(grasped[stacked])
+    assert int((grasped & ~stacked).sum()) >= 1
     assert torch.equal(grasped & ~stacked, plain.buffers.counters["start_grasped"])  # the same draw decides
     s, spec = obs["state"], env.cfg.scene
     untouched = ~stacked
@@ -230,13 +234,13 @@ def test_stack_starts_put_the_cube_in_the_hand_over_the_purple_one_and_opening_t
     env.forward()  # the free joints and the body poses written by the reset agree with forward kinematics
     torch.testing.assert_close(wp.to_torch(env.state.body_q), before, rtol=0, atol=1e-6)
     # let go, then rise: the scripted end of the task stacks every stack start; shut, the hand stacks none
-    release = torch.zeros(16, 7)
+    release = torch.zeros(worlds, 7)
     release[:, 6] = 1.0
-    shut = torch.zeros(16, 7)
+    shut = torch.zeros(worlds, 7)
     shut[:, 6] = -1.0
     hold = PickPlaceEnv(EnvConfig(**settings, stack_starts=0.5))
     hold.reset()
-    ended = torch.zeros(16, dtype=torch.bool)
+    ended = torch.zeros(worlds, dtype=torch.bool)
     for step in range(12):
         release[:, 2] = 1.0 if step >= 3 else 0.0
         _, _, terminated, truncated, info = env.step(release)
