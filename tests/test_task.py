@@ -180,11 +180,12 @@ def expert_step(env, expert, obs):
 
 def test_grasped_starts_hold_the_cube_in_the_closed_gripper_and_leave_the_other_draws_alone(rng):
     seed = int(rng.integers(1000))
-    plain = PickPlaceEnv(EnvConfig(num_envs=16, device="cpu", seed=seed, renderer="none"))
-    env = PickPlaceEnv(EnvConfig(num_envs=16, device="cpu", seed=seed, renderer="none", grasped_starts=0.5))
+    worlds = 64  # each world draws alone: 16 put fewer than 2 or more than 14 in the hand 0.4 % of the time
+    plain = PickPlaceEnv(EnvConfig(num_envs=worlds, device="cpu", seed=seed, renderer="none"))
+    env = PickPlaceEnv(EnvConfig(num_envs=worlds, device="cpu", seed=seed, renderer="none", grasped_starts=0.5))
     obs_plain, obs = plain.reset(), env.reset()
     started = env.buffers.counters["start_grasped"].clone()
-    assert 2 <= int(started.sum()) <= 14
+    assert 2 * worlds // 16 <= int(started.sum()) <= 14 * worlds // 16
     s = obs["state"]
     torch.testing.assert_close(s[:, 7:14], obs_plain["state"][:, 7:14], rtol=0, atol=0)  # purple cubes as drawn
     torch.testing.assert_close(s[~started, :3], obs_plain["state"][~started, :3], rtol=0, atol=0)
@@ -194,7 +195,7 @@ def test_grasped_starts_hold_the_cube_in_the_closed_gripper_and_leave_the_other_
     before = wp.to_torch(env.state.body_q).clone()
     env.forward()
     torch.testing.assert_close(wp.to_torch(env.state.body_q), before, rtol=0, atol=1e-6)
-    hold = torch.zeros(16, 7)
+    hold = torch.zeros(worlds, 7)
     hold[:, 6] = -1.0  # keep the gripper closed, the hand still
     for _ in range(30):
         obs, _, _, _, info = env.step(hold)
