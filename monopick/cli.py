@@ -12,7 +12,7 @@ import torch
 import warp as wp
 from tqdm import tqdm
 
-from .cli_args import in_flag_words, non_negative_int, positive_int, unit_float
+from .cli_args import in_flag_words, non_negative_float, non_negative_int, positive_int, unit_float
 from .evaluate import PAPER_ROWS, FailureRecorder, markdown_table, run_episodes
 from .policy import BUILT_IN, DEFAULT_IMAGE_SIZE, PRETRAINED_DIR, make_policy, policy_env_config, pretrained_paths
 from .render.perturbations import HELD_OUT
@@ -287,6 +287,15 @@ def build_parser() -> argparse.ArgumentParser:
     onnx = sub.add_parser("export-onnx", help="export a trained policy's actor to ONNX")
     onnx.add_argument("--policy", required=True, help="policy.pt or checkpoint.pt written by monopick train")
     onnx.add_argument("--out", required=True, help="output .onnx file")
+    soup = sub.add_parser(
+        "soup", help="average the weights of several fine-tunes of one policy into one policy file (a model soup)"
+    )
+    soup.add_argument("policies", nargs="+", help="policy.pt or checkpoint.pt files holding the same networks")
+    soup.add_argument(
+        "--weights", nargs="+", type=non_negative_float, default=None,
+        help="one mixing weight per file, normalised to sum 1 (default: uniform)",
+    )  # fmt: skip
+    soup.add_argument("--out", required=True, help="the policy file to write")
     compare = sub.add_parser("compare", help="plot several training runs' curves side by side (ablations)")
     compare.add_argument("runs", nargs="+", help="run folders written by monopick train (each holds metrics.csv)")
     compare.add_argument("--out", required=True, help="output .png")
@@ -322,6 +331,12 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         if args.command == "export-onnx":
             run_export_onnx(args)
+            return 0
+        if args.command == "soup":
+            from .training.soup import write_soup
+
+            path = write_soup(args.out, args.policies, args.weights)
+            print(f"written: {path} (the mean of {len(args.policies)} policies' weights)")
             return 0
         if args.command == "compare":
             from .training.plots import compare_runs

@@ -11,13 +11,12 @@ from pathlib import Path
 
 import torch
 
-from .kernels.observe import STATE_DIM
 from .rl.config import ModelConfig
 from .rl.networks import ActorCritic
 from .sim.config import EnvConfig
 from .sim.env import ACTION_DIM, PickPlaceEnv
 from .sim.frames import FrameHistory
-from .training.checkpoints import POLICY_FORMAT, learner_config, load_checkpoint, network_weights
+from .training.checkpoints import POLICY_FORMAT, learner_config, load_checkpoint, network_weights, saved_state_dim
 from .training.expert import ScriptedExpert
 
 Policy = Callable[[dict[str, torch.Tensor]], torch.Tensor]
@@ -95,16 +94,6 @@ def load_actor_critic(path: str | Path) -> tuple[ActorCritic, ModelConfig, int]:
     except RuntimeError as error:
         raise ValueError(f"{path} does not fit a {cfg.obs_mode} policy of this env: {error}") from error
     return model.eval(), cfg, image_size
-
-
-def saved_state_dim(weights: dict[str, torch.Tensor]) -> int:
-    """How many privileged-state entries a network's weights read (the layout grows at its end: older policies
-    read fewer, :mod:`monopick.kernels.observe`); :data:`STATE_DIM` when no part reads the state."""
-    # a state MLP's first layer (actor in state mode, critic in state mode or asymmetric) is (hidden, K)
-    for name in ("actor_trunk.0.weight", "critic_trunk.0.weight"):
-        if name in weights:
-            return int(weights[name].shape[1])
-    return STATE_DIM
 
 
 def load_trained(path: str | Path, env: PickPlaceEnv) -> Policy:

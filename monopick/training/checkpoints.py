@@ -23,6 +23,7 @@ from typing import Any
 
 import torch
 
+from ..kernels.observe import STATE_DIM
 from ..rl.config import TrainConfig
 from ..rl.learner import Learner
 from ..sim.config import EnvConfig, scene_overrides
@@ -72,6 +73,16 @@ def load_checkpoint(path: str | Path, kind: str = CHECKPOINT_FORMAT) -> dict[str
 def network_weights(data: dict[str, Any]) -> dict[str, torch.Tensor]:
     """The networks' ``state_dict`` in a loaded policy file (``model``) or checkpoint (``learner.model``)."""
     return data["model"] if "model" in data else data["learner"]["model"]
+
+
+def saved_state_dim(weights: dict[str, torch.Tensor]) -> int:
+    """How many privileged-state entries a network's weights read (the layout grows at its end: older policies
+    read fewer, :mod:`monopick.kernels.observe`); :data:`STATE_DIM` when no part reads the state."""
+    # a state MLP's first layer (actor in state mode, critic in state mode or asymmetric) is (hidden, K)
+    for name in ("actor_trunk.0.weight", "critic_trunk.0.weight"):
+        if name in weights:
+            return int(weights[name].shape[1])
+    return STATE_DIM
 
 
 def learner_config(data: dict[str, Any]) -> TrainConfig:
