@@ -29,7 +29,8 @@ and the eye-in-hand pixel policy, both distilled by DAgger (``monopick train --p
 and the pixel policy fine-tuned with photometric augmentation (``--preset paper-pixels-robust-cpu --init-policy
 monopick/pretrained/paper-pixels.pt``), for scenes lit or coloured otherwise, and that one fine-tuned further under
 the renderer's zooms and camera-mount offsets (``--preset paper-pixels-camera-cpu``, twice: a quarter, then half of
-the training offsets), for a camera a few millimetres off its mount."""
+the training offsets, the second step three seeds averaged by ``monopick soup``), for a camera a few millimetres
+off its mount."""
 
 
 def pretrained_paths() -> list[Path]:

@@ -244,10 +244,10 @@ PRESETS["paper-pixels-camera"] = {
 }
 PRESETS["paper-pixels-camera-cpu"] = {
     "doc": "paper-pixels-camera on the CPU: 128 envs, the dataset and minibatches scaled to them (at the full "
-    "training offsets the CPU run lost a third of its grasps); the shipped paper-pixels-camera.pt is two runs: "
-    "--init-policy monopick/pretrained/paper-pixels-robust.pt --iterations 250 --out runs/geoC, then --init-policy "
-    "runs/geoC/policy.pt --env appearance_strength=0.5 --env seed=7 --ppo-seed 1 --iterations 345 (the better of "
-    "two seeds of that second run; benchmarks/RESULTS.md)",
+    "training offsets the CPU run lost a third of its grasps); the shipped paper-pixels-camera.pt is two steps: "
+    "--init-policy monopick/pretrained/paper-pixels-robust.pt --iterations 250 --out runs/geoC, then three seeds of "
+    "--init-policy runs/geoC/policy.pt --env appearance_strength=0.5 --env seed=S --ppo-seed P --iterations 345 "
+    "(S, P = 0, 0; 7, 1; 11, 2), averaged by monopick soup (benchmarks/RESULTS.md)",
     "env": {**PRESETS["paper-pixels-camera"]["env"], "num_envs": 128, "device": "cpu"},
     "ppo": dict(PRESETS["paper-pixels-robust-cpu"]["ppo"]),
     "iterations": 600,
