@@ -49,10 +49,12 @@ def test_each_transform_does_what_its_setting_says(rng):
     sigma = float(rng.uniform(2.0, 8.0))
     noisy = augment_images(flat, Augmentation(noise=sigma), generator)
     assert abs((noisy - flat).std().item() - sigma) < 0.05 * sigma
-    # a zoom about the centre: a centred square grows by the zoom factor
-    square = torch.zeros(8, 1, 33, 33)
+    # a zoom about the centre: a centred square grows by the zoom factor. A 9-pixel side changes only once the factor
+    # leaves about [0.89, 1.11]: with 8 images and zooms from 0.1 all stayed 9 in ~3 % of draws; 64 images and zooms
+    # >= 0.2 leave that range in some image but for ~1e-16 of draws
+    square = torch.zeros(64, 1, 33, 33)
     square[:, :, 12:21, 12:21] = 255.0
-    zoom = float(rng.uniform(0.1, 0.3))
+    zoom = float(rng.uniform(0.2, 0.3))
     zoomed = augment_images(square, Augmentation(zoom=zoom), generator)
     side = (zoomed > 127).float().sum(dim=(1, 2, 3)).sqrt()
     assert side.min() >= 9 * (1 - zoom) - 1.5 and side.max() <= 9 * (1 + zoom) + 1.5 and side.std() > 0
