@@ -8,7 +8,7 @@ import torch
 
 from monopick.cli import main as cli
 from monopick.policy import PRETRAINED_DIR, load_actor_critic
-from monopick.training.checkpoints import load_checkpoint, widen_state_inputs
+from monopick.training.checkpoints import POLICY_FORMAT, load_checkpoint, widen_state_inputs
 from monopick.training.soup import average_policies, soup_weights, write_soup
 
 PIXELS = [PRETRAINED_DIR / name for name in ("paper-pixels.pt", "paper-pixels-robust.pt", "paper-pixels-camera.pt")]
@@ -26,9 +26,9 @@ def test_the_soup_is_the_weighted_mean_of_every_tensor(tmp_path, rng):
     before = [digest(p) for p in PIXELS]
     write_soup(out, PIXELS, raw.tolist())
     assert [digest(p) for p in PIXELS] == before  # the ingredients are read, never written
-    soup = load_checkpoint(out, kind="monopick-policy-1")
+    soup = load_checkpoint(out, kind=POLICY_FORMAT)
     width = soup["model"]["critic_trunk.0.weight"].shape[1]  # the widest file's; older critics read fewer entries
-    parts = [widen_state_inputs(load_checkpoint(p, kind="monopick-policy-1")["model"], width) for p in PIXELS]
+    parts = [widen_state_inputs(load_checkpoint(p, kind=POLICY_FORMAT)["model"], width) for p in PIXELS]
     mix = raw / raw.sum()
     assert [entry["weight"] for entry in soup["init_policy"]["soup"]] == pytest.approx(mix.tolist())
     assert set(soup["model"]) == set(parts[0])
@@ -82,6 +82,6 @@ def test_the_cli_writes_a_soup_and_refuses_to_overwrite_an_ingredient(tmp_path, 
     assert digest(target) == before
     out = tmp_path / "sub" / "soup.pt"
     assert cli(["soup", str(PIXELS[0]), str(PIXELS[1]), "--weights", "1", "3", "--out", str(out)]) == 0
-    assert [e["weight"] for e in load_checkpoint(out, kind="monopick-policy-1")["init_policy"]["soup"]] == [0.25, 0.75]
+    assert [e["weight"] for e in load_checkpoint(out, kind=POLICY_FORMAT)["init_policy"]["soup"]] == [0.25, 0.75]
     assert cli(["soup", str(tmp_path / "missing.pt"), "--out", str(tmp_path / "x.pt")]) == 2
     assert "no checkpoint at" in capsys.readouterr().err

@@ -65,8 +65,9 @@ def average_policies(paths: Sequence[str | Path], weights: Sequence[float] | Non
     width = max(saved_state_dim(network_weights(data)) for data in loaded)
     nets = [widen_state_inputs(network_weights(data), width) for data in loaded]
     first = loaded[0]
+    ours = _describe(first)
     for path, data, net in zip(paths[1:], loaded[1:], nets[1:], strict=True):
-        ours, theirs = _describe(first), _describe(data)
+        theirs = _describe(data)
         differing = [f"{k}={theirs[k]!r} ({paths[0]}: {ours[k]!r})" for k in ours if theirs[k] != ours[k]]
         if differing:
             raise ValueError(f"{path} holds other networks than {paths[0]}: {', '.join(differing)}")
