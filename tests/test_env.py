@@ -246,9 +246,12 @@ def test_unvalidated_non_finite_actions_hold_the_arm_still_and_are_counted():
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a GPU (benchmarks/gpu_checklist.sh runs it)")
 def test_a_step_inside_a_torch_stream_reads_what_torch_wrote_on_it():
     """Warp's launches join torch's current stream (monopick.sim.warp_stream): actions a slow torch op is still writing
-    on a side stream are read finished, so the step equals the same step on the default stream."""
+    on a side stream are read finished, so the step equals the same step on the default stream. Both envs replay
+    their physics as a CUDA graph, captured while torch's current stream is the legacy default one, on which CUDA
+    cannot capture (building a CUDA env raised "unknown stream" until the capture moved to a stream of its own)."""
     cfg = EnvConfig(num_envs=64, device="cuda", renderer="none", seed=3)
     default, side = PickPlaceEnv(cfg), PickPlaceEnv(cfg)
+    assert default.physics._graph is not None and side.physics._graph is not None
     default.reset(), side.reset()
     actions = torch.rand(64, 7, device="cuda", generator=torch.Generator("cuda").manual_seed(0)) * 2 - 1
     want = default.step(actions.clone())[0]["state"].clone()

@@ -97,7 +97,9 @@ class Physics:
 
     def _capture(self) -> wp.Graph:
         self._simulate()  # loads every kernel module before capture; the env resets the state afterwards
-        with wp.ScopedCapture(device=self.model.device) as capture:
+        # CUDA cannot capture on the legacy default stream, which torch's current stream (the env's launches run
+        # there) usually is: capture on a stream of our own, entered after the work queued before it
+        with wp.ScopedStream(wp.Stream(self.model.device)), wp.ScopedCapture(device=self.model.device) as capture:
             self._simulate()
         return capture.graph
 
