@@ -28,9 +28,10 @@ and the eye-in-hand pixel policy, both distilled by DAgger (``monopick train --p
 ``paper-pixels``), PPO from scratch on the state (``--preset ppo-state``; every PPO file's name begins ``ppo-``),
 and the pixel policy fine-tuned with photometric augmentation (``--preset paper-pixels-robust-cpu --init-policy
 monopick/pretrained/paper-pixels.pt``), for scenes lit or coloured otherwise, and that one fine-tuned further under
-the renderer's zooms and camera-mount offsets (``--preset paper-pixels-camera-cpu``, twice: a quarter, then half of
-the training offsets, the second step three seeds averaged by ``monopick soup``), for a camera a few millimetres
-off its mount."""
+the renderer's zooms and camera-mount offsets, for a camera a few millimetres off its mount: on the CPU
+(``--preset paper-pixels-camera-cpu``, twice: a quarter, then half of the training offsets, the second step three
+seeds averaged by ``monopick soup``), then on a GPU (``--preset paper-pixels-camera --env appearance_strength=1``,
+twice: the full training offsets)."""
 
 
 def pretrained_paths() -> list[Path]:

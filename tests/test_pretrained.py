@@ -53,5 +53,5 @@ def test_an_evaluation_chooses_the_appearance_not_the_policys_training_run():
 
     path = PRETRAINED_DIR / "paper-pixels-camera.pt"
     saved = load_checkpoint(path, kind=POLICY_FORMAT)["env_config"]
-    assert (saved["appearance"], saved["appearance_strength"], saved["appearance_share"]) == ("train_camera", 0.5, 0.5)
+    assert (saved["appearance"], saved["appearance_strength"], saved["appearance_share"]) == ("train_camera", 1.0, 0.5)
     assert not [k for k in trained_env_settings(str(path)) if k.startswith("appearance")]

@@ -229,7 +229,10 @@ PRESETS["paper-pixels-camera"] = {
     "so that the student stops reading the gripper's state off the exact pixels of the finger it sees; no geometric "
     "augmentation and no widening schedule (the renderer moves the camera), photometric augmentation of half of "
     "each minibatch, the lr falling to a tenth over 450 iterations; 2048 GPU envs (on 2 CPU cores: "
-    "paper-pixels-camera-cpu; --env appearance_strength=1 for the full training offsets)",
+    "paper-pixels-camera-cpu; --env appearance_strength=1 for the full training offsets); the shipped "
+    "paper-pixels-camera.pt is paper-pixels-camera-cpu's soup, then --env appearance_strength=1 --max-minutes 6, "
+    "then the same from that run's policy.pt with --iterations 3000 --max-minutes 7.4, on one H200 "
+    "(benchmarks/RESULTS.md)",
     "env": {
         **PRESETS["paper-pixels-robust"]["env"],
         "appearance": "train_camera",
@@ -244,10 +247,11 @@ PRESETS["paper-pixels-camera"] = {
 }
 PRESETS["paper-pixels-camera-cpu"] = {
     "doc": "paper-pixels-camera on the CPU: 128 envs, the dataset and minibatches scaled to them (at the full "
-    "training offsets the CPU run lost a third of its grasps); the shipped paper-pixels-camera.pt is two steps: "
-    "--init-policy monopick/pretrained/paper-pixels-robust.pt --iterations 250 --out runs/geoC, then three seeds of "
-    "--init-policy runs/geoC/policy.pt --env appearance_strength=0.5 --env seed=S --ppo-seed P --iterations 345 "
-    "(S, P = 0, 0; 7, 1; 11, 2), averaged by monopick soup (benchmarks/RESULTS.md)",
+    "training offsets the CPU run lost a third of its grasps); the CPU's camera fine-tune (shipped until the GPU "
+    "one, from it, replaced it) is two steps: --init-policy monopick/pretrained/paper-pixels-robust.pt "
+    "--iterations 250 --out runs/geoC, then three seeds of --init-policy runs/geoC/policy.pt --env "
+    "appearance_strength=0.5 --env seed=S --ppo-seed P --iterations 345 (S, P = 0, 0; 7, 1; 11, 2), averaged by "
+    "monopick soup (benchmarks/RESULTS.md)",
     "env": {**PRESETS["paper-pixels-camera"]["env"], "num_envs": 128, "device": "cpu"},
     "ppo": dict(PRESETS["paper-pixels-robust-cpu"]["ppo"]),
     "iterations": 600,
