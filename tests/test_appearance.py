@@ -184,6 +184,30 @@ def test_a_strength_scales_every_aspect_from_the_plain_scene_and_zero_renders_it
         PickPlaceEnv(EnvConfig(num_envs=1, device="cpu", image_size=16)).set_appearance_strength(0.5)
 
 
+def test_a_strength_scales_only_the_named_aspects_and_leaves_the_others_at_their_whole_ranges(rng):
+    cfg = EnvConfig(num_envs=N, device="cpu", image_size=32, seed=int(rng.integers(999)), appearance="train")
+    k = float(rng.choice([0.0, rng.uniform(0.2, 0.8)]))
+    full = PickPlaceEnv(cfg)
+    light_only = PickPlaceEnv(dataclasses.replace(cfg, appearance_strength=k, appearance_scaled="light"))
+    camera_tint = PickPlaceEnv(dataclasses.replace(cfg, appearance_strength=k, appearance_scaled="camera, tint"))
+    for env in (full, light_only, camera_tint):
+        env.reset()
+    f, p, c = (env.appearance.tensors for env in (full, light_only, camera_tint))
+    for name in ("zoom", "mount", "slot_tint", "noise"):
+        assert torch.equal(p[name], f[name]), name
+    assert torch.allclose(p["light_scale"] - 1.0, k * (f["light_scale"] - 1.0), atol=1e-6)
+    if k == 0.0:
+        base = full.appearance.base_to_light
+        assert torch.allclose(p["to_light"], (base / base.norm()).expand_as(p["to_light"]), atol=1e-6)
+    for name in ("to_light", "light_scale", "noise"):
+        assert torch.equal(c[name], f[name]), name
+    assert torch.allclose(c["zoom"] - 1.0, k * (f["zoom"] - 1.0), atol=1e-6)
+    assert torch.allclose(c["slot_tint"] - 1.0, k * (f["slot_tint"] - 1.0), atol=1e-6)
+    for bad in ("lights", "", "all,camera"):
+        with pytest.raises(ValueError, match="appearance_scaled"):
+            dataclasses.replace(cfg, appearance_scaled=bad).validate()
+
+
 def test_a_share_of_worlds_renders_plain_and_the_share_is_drawn_anew_at_each_reset(rng):
     n, seed, share = 24, int(rng.integers(999)), float(rng.uniform(0.3, 0.7))
     cfg = dict(num_envs=n, device="cpu", image_size=16, seed=seed)

@@ -19,7 +19,7 @@ import numpy as np
 import torch
 import warp as wp
 
-from .perturbations import Perturbation, Range
+from .perturbations import ASPECTS, Perturbation, Range
 from .raycaster import RayCastCamera
 
 
@@ -34,6 +34,8 @@ class Appearance:
         device: the env's torch device.
         strength: the first :attr:`strength`.
         share: chance (0..1] that a world's episode draws from ``spec``; the others render the plain scene.
+        scaled: the aspects (:data:`~monopick.render.perturbations.ASPECTS`) that :attr:`strength` scales; the others
+            are drawn from ``spec``'s whole ranges.
     """
 
     def __init__(
@@ -45,8 +47,9 @@ class Appearance:
         device: torch.device,
         strength: float = 1.0,
         share: float = 1.0,
+        scaled: frozenset[str] = frozenset(ASPECTS),
     ) -> None:
-        self.spec, self.n, self.device, self.share = spec, num_envs, device, share
+        self.spec, self.n, self.device, self.share, self.scaled = spec, num_envs, device, share, scaled
         self.strength = strength
         """Share (0..1) of each drawn aspect's departure from the plain scene that the next draws keep (a widening
         schedule sets it; 0 draws the plain look, 1 the spec's ranges)."""
@@ -84,13 +87,15 @@ class Appearance:
         return v / v.norm(dim=1, keepdim=True).clamp_min(1e-9)
 
     def draw(self, worlds: torch.Tensor) -> None:
-        """Draw new values for the worlds in ``worlds`` bool (N,) (the others keep theirs), each aspect's departure
-        from the plain look scaled by :attr:`strength`, and by 0 in the worlds that lose the draw for :attr:`share`
-        (the same random numbers are drawn at any strength)."""
+        """Draw new values for the worlds in ``worlds`` bool (N,) (the others keep theirs): the departure from the
+        plain look of each aspect in :attr:`scaled` scaled by :attr:`strength` (the others' by 1), and by 0 in the
+        worlds that lose the draw for :attr:`share` (the same random numbers are drawn at any strength)."""
         s, n, t = self.spec, self.n, self.tensors
-        k = torch.full((n,), self.strength, device=self.device)
+        drawn_world = torch.ones(n, device=self.device)
         if self.share < 1.0:
-            k = k * (torch.rand(n, generator=self.generator, device=self.device) < self.share)
+            drawn_world = (torch.rand(n, generator=self.generator, device=self.device) < self.share).float()
+        kept = {aspect: drawn_world * (self.strength if aspect in self.scaled else 1.0) for aspect in ASPECTS}
+        light_k, camera_k = kept["light"], kept["camera"]
         new: dict[str, torch.Tensor] = {}
         if "to_light" in t:
             if s.light_elevation_deg is not None:
@@ -98,26 +103,26 @@ class Appearance:
                 azimuth = 2.0 * math.pi * torch.rand(n, generator=self.generator, device=self.device)
                 drawn = torch.stack((elevation.cos() * azimuth.cos(), elevation.cos() * azimuth.sin(),
                                      elevation.sin()), dim=1)  # fmt: skip
-                between = self.base_to_light + k[:, None] * (drawn - self.base_to_light)
+                between = self.base_to_light + light_k[:, None] * (drawn - self.base_to_light)
                 new["to_light"] = between / between.norm(dim=1, keepdim=True).clamp_min(1e-9)
             else:
                 new["to_light"] = self.base_to_light.expand(n, 3)
             scale = self._uniform(s.light_scale, n) if s.light_scale is not None else torch.ones(n, device=self.device)
-            new["light_scale"] = 1.0 + k * (scale - 1.0)
+            new["light_scale"] = 1.0 + light_k * (scale - 1.0)
         if "zoom" in t:
-            new["zoom"] = 1.0 + k * self._sign(n) * self._uniform(s.zoom, n)
+            new["zoom"] = 1.0 + camera_k * self._sign(n) * self._uniform(s.zoom, n)
         if "mount" in t:
-            offset = self._direction(n) * (k * self._uniform(s.mount_offset_m or (0.0, 0.0), n))[:, None]
-            half = 0.5 * k * torch.deg2rad(self._uniform(s.mount_angle_deg or (0.0, 0.0), n))
+            offset = self._direction(n) * (camera_k * self._uniform(s.mount_offset_m or (0.0, 0.0), n))[:, None]
+            half = 0.5 * camera_k * torch.deg2rad(self._uniform(s.mount_angle_deg or (0.0, 0.0), n))
             quat = torch.cat((self._direction(n) * half.sin()[:, None], half.cos()[:, None]), dim=1)
             new["mount"] = torch.cat((offset, quat), dim=1)
         if "noise" in t:
-            new["noise"] = k * self._uniform(s.noise, n)
+            new["noise"] = kept["noise"] * self._uniform(s.noise, n)
         for name, value in new.items():
             t[name].copy_(torch.where(worlds[:, None] if t[name].ndim == 2 else worlds, value.to(self.device), t[name]))
         if "slot_tint" in t:
             slots = len(self.slot_world)
-            tint = 1.0 + k[self.slot_world][:, None] * self._sign(slots, 3) * self._uniform(s.tint, slots, 3)
+            tint = 1.0 + kept["tint"][self.slot_world][:, None] * self._sign(slots, 3) * self._uniform(s.tint, slots, 3)
             t["slot_tint"].copy_(torch.where(worlds[self.slot_world][:, None], tint, t["slot_tint"]))
 
     def next_frame(self) -> None:

@@ -52,6 +52,22 @@ PERTURBATIONS: dict[str, Perturbation] = {
 geometry alone (zoom and mount offset: what no transform of the learner's images imitates); every other entry lies
 outside ``train``'s ranges in the aspect it perturbs (held out)."""
 
+ASPECTS: tuple[str, ...] = ("light", "tint", "noise", "camera")
+"""What ``EnvConfig.appearance_scaled`` names: the light (direction and strength), the shapes' tints, the sensor noise,
+and the camera's geometry (zoom and mount offset)."""
+
+
+def parse_aspects(text: str) -> frozenset[str]:
+    """``"all"`` or comma-separated names of :data:`ASPECTS` as a set; ``ValueError`` naming the problem otherwise."""
+    names = {name.strip() for name in text.split(",")}
+    if names == {"all"}:
+        return frozenset(ASPECTS)
+    unknown = sorted(names - set(ASPECTS))
+    if unknown or not names:
+        raise ValueError(f"expected 'all' or comma-separated names of {ASPECTS}, got {text!r}")
+    return frozenset(names)
+
+
 TRAINING_LOOKS: tuple[str, ...] = ("train", "train_camera")
 """The entries of :data:`PERTURBATIONS` meant for training."""
 HELD_OUT: tuple[str, ...] = tuple(name for name in PERTURBATIONS if name not in TRAINING_LOOKS)

@@ -10,7 +10,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field, fields
 from typing import Any
 
-from ..render.perturbations import PERTURBATIONS
+from ..render.perturbations import PERTURBATIONS, parse_aspects
 from .scene_spec import SceneSpec
 
 MAX_IMAGE_SIZE = 1024
@@ -56,6 +56,11 @@ class EnvConfig:
     appearance_strength: float = 1.0
     """Share (0..1) of each drawn aspect's departure from the benchmark scene (1: ``appearance``'s ranges; a widening
     schedule, ``DaggerConfig.teacher_widen_at``, sets it as it goes)."""
+    appearance_scaled: str = "all"
+    """The aspects ``appearance_strength`` (and so a widening schedule) scales: ``"all"`` or comma-separated names of
+    :data:`monopick.render.perturbations.ASPECTS` (``light``, ``tint``, ``noise``, ``camera``); the others are drawn
+    from ``appearance``'s whole ranges at any strength (``"light"``: a student that already copes with the camera's
+    offsets keeps seeing them while the light widens)."""
     appearance_share: float = 1.0
     """Chance (0..1] that a world's episode draws from ``appearance``; the other episodes render the benchmark scene
     (plain worlds beside randomised ones, so that a fine-tune keeps fitting the scene it already solves)."""
@@ -277,6 +282,10 @@ class EnvConfig:
             raise ValueError(f"EnvConfig.appearance must be one of {looks}, got {self.appearance!r}")
         if not 0.0 <= self.appearance_strength <= 1.0:
             raise ValueError(f"EnvConfig.appearance_strength must be in [0, 1], got {self.appearance_strength}")
+        try:
+            parse_aspects(self.appearance_scaled)
+        except ValueError as err:
+            raise ValueError(f"EnvConfig.appearance_scaled: {err}") from None
         if not 0.0 < self.appearance_share <= 1.0:
             raise ValueError(f"EnvConfig.appearance_share must be in (0, 1], got {self.appearance_share}")
         if self.appearance != "none" and self.renderer != "warp":

@@ -49,7 +49,7 @@ from ..kernels.reset import mask_articulations, place_in_gripper, reset_worlds
 from ..kernels.reward import compute_reward
 from ..render.appearance import Appearance
 from ..render.camera import make_camera
-from ..render.perturbations import PERTURBATIONS
+from ..render.perturbations import PERTURBATIONS, parse_aspects
 from .action_check import ActionCheck
 from .buffers import INFO_KEYS, EnvBuffers
 from .config import EnvConfig
@@ -125,8 +125,9 @@ class PickPlaceEnv:
             if cfg.appearance != "none":
                 spec = PERTURBATIONS[cfg.appearance]
                 self.appearance = Appearance(
-                    self.camera.camera, spec, n, cfg.seed, self.device, cfg.appearance_strength, cfg.appearance_share
-                )
+                    self.camera.camera, spec, n, cfg.seed, self.device, strength=cfg.appearance_strength,
+                    share=cfg.appearance_share, scaled=parse_aspects(cfg.appearance_scaled),
+                )  # fmt: skip
             self._articulations_per_world = self.model.articulation_count // n
             self._articulation_mask = wp.zeros(self.model.articulation_count, dtype=wp.bool)
             self._default_robot_q = wp.array(default_joint_q(cfg.scene), dtype=float)
