@@ -51,7 +51,7 @@ class Appearance:
     ) -> None:
         self.spec, self.n, self.device, self.share, self.scaled = spec, num_envs, device, share, scaled
         self.strength = strength
-        """Share (0..1) of each drawn aspect's departure from the plain scene that the next draws keep (a widening
+        """Share (0..1) of each scaled aspect's departure from the plain scene that the next draws keep (a widening
         schedule sets it; 0 draws the plain look, 1 the spec's ranges)."""
         self.generator = torch.Generator(device=device)
         self.reseed(seed)

@@ -63,7 +63,7 @@ def parse_aspects(text: str) -> frozenset[str]:
     if names == {"all"}:
         return frozenset(ASPECTS)
     unknown = sorted(names - set(ASPECTS))
-    if unknown or not names:
+    if unknown:
         raise ValueError(f"expected 'all' or comma-separated names of {ASPECTS}, got {text!r}")
     return frozenset(names)
 
