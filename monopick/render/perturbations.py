@@ -64,7 +64,7 @@ def parse_aspects(text: str) -> frozenset[str]:
         return frozenset(ASPECTS)
     unknown = sorted(names - set(ASPECTS))
     if unknown:
-        raise ValueError(f"expected 'all' or comma-separated names of {ASPECTS}, got {text!r}")
+        raise ValueError(f"{unknown} in {text!r}: expected 'all' or comma-separated names of {ASPECTS}")
     return frozenset(names)
 
 
