@@ -1,5 +1,7 @@
 #!/bin/sh
 # Train side by side on one GPU for MINUTES, across device calls, then (EVAL=1) the 150-episode table of every run.
+# MINUTES counts each run's set-up and kernel compilation too (about 4 min for three runs at once on a fresh
+# machine, seconds once Warp's kernel cache is warm): keep MINUTES + 1 under the call's limit.
 # Run after the wheels are staged (see README). RUNS lists NAME=PRESET[,EXTRA,ARGS,...]; checkpoints stay in
 # runs/gpu/NAME on the device's disk, which a warm device keeps between calls, so RESUME=1 in the next call continues
 # every run exactly. Only 8 files come back from a device call: every run's metrics.csv, policy.pt, plots and log,

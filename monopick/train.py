@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -77,7 +78,8 @@ def build_parser(learner_defaults: TrainConfig | None = None) -> argparse.Argume
         "--max-minutes",
         type=non_negative_float,
         default=None,
-        help="stop after the iteration that passes this much wall-clock time in this process, checkpointed, with "
+        help="stop after the iteration that passes this much wall-clock time since the command started (set-up and "
+        "kernel compilation included), checkpointed, with "
         "policy.pt and plots written as at the end; --resume continues (for runs split across time-limited jobs)",
     )
     parser.add_argument(
@@ -229,6 +231,9 @@ def _launch_ranks(args: argparse.Namespace, argv: list[str]) -> int:
 def train(argv: list[str] | None = None) -> Path:
     """Run ``monopick train`` with ``argv``; returns the run folder."""
     argv = sys.argv[1:] if argv is None else argv
+    # The time limit counts from here: building the env and compiling its kernels (minutes on a fresh GPU
+    # machine) is part of the time a job has.
+    started = time.perf_counter()
     args = parse_args(argv)
     wp.config.log_level = wp.LOG_INFO if args.verbose else wp.LOG_WARNING
     out = run_folder(args)
@@ -259,7 +264,7 @@ def train(argv: list[str] | None = None) -> Path:
         iterations=iterations,
         preset=preset,
         checkpoint_every=args.checkpoint_every,
-        max_minutes=args.max_minutes,
+        deadline=None if args.max_minutes is None else started + 60.0 * args.max_minutes,
         watch=args.watch,
         watch_video=args.watch_video,
         quiet=args.quiet,

@@ -1,11 +1,12 @@
 """The training CLI: exact kill-and-resume, logs, checkpoints, plots, and clear errors for bad input."""
 
 import csv
+import time
 
 import pytest
 import torch
 
-from monopick import EnvConfig
+from monopick import EnvConfig, PickPlaceEnv
 from monopick.policy import trained_env_settings
 from monopick.sim.config import scene_overrides
 from monopick.sim.scene_spec import SceneSpec
@@ -171,6 +172,20 @@ def test_max_minutes_stops_with_a_checkpoint_that_resumes(tmp_path, capsys):
     assert "time limit" in capsys.readouterr().out
     train([*SMOKE, "--iterations", "3", "--out", str(run), "--resume"])
     assert [r["iteration"] for r in rows(run)] == ["1", "2", "3"]
+
+
+def test_the_time_limit_counts_the_set_up_too(tmp_path, monkeypatch):
+    # A device job's clock runs while the env is built and its kernels compile (minutes on a fresh GPU machine):
+    # a limit counted from the first iteration would run past the job's end and lose the run unsaved.
+    import monopick.training.loop as loop
+
+    def slow_env(cfg):
+        time.sleep(0.5)
+        return PickPlaceEnv(cfg)
+
+    monkeypatch.setattr(loop, "PickPlaceEnv", slow_env)
+    run = train([*SMOKE, "--iterations", "2", "--max-minutes", "0.005", "--out", str(tmp_path / "run")])
+    assert load_checkpoint(run / "checkpoint.pt")["iteration"] == 0 and (run / "policy.pt").is_file()
 
 
 def test_a_new_run_starts_from_a_policy_files_weights_and_a_mismatch_is_named(tmp_path, capsys):

@@ -58,9 +58,9 @@ class RunSpec:
     preset: str | None = None
     """The preset it started from (recorded in checkpoints)."""
     checkpoint_every: int = 50
-    max_minutes: float | None = None
-    """Stop after the iteration that passes this much wall-clock time in this process (checkpointed, policy and
-    plots written as at the end)."""
+    deadline: float | None = None
+    """Stop after the iteration that ends past this ``time.perf_counter()`` value, in seconds (checkpointed, policy
+    and plots written as at the end); None: run all the iterations."""
     watch: int = 0
     """Write the mosaic of every env's camera every this many env steps (0: never)."""
     watch_video: bool = False
@@ -137,13 +137,12 @@ def train_run(spec: RunSpec, resumed: dict[str, Any] | None = None) -> Path:
         disable=spec.quiet or not leader,
     )
     iteration = start_iteration
-    deadline = None if spec.max_minutes is None else time.perf_counter() + 60.0 * spec.max_minutes
     interrupt = DeferredInterrupt()
     asked_by_file = False
     try:
         with interrupt:
             for iteration in progress:
-                over_time = deadline is not None and time.perf_counter() > deadline
+                over_time = spec.deadline is not None and time.perf_counter() > spec.deadline
                 asked_by_file = (spec.out / STOP_FILE).exists()
                 if distributed.agree_any(over_time or interrupt.requested or asked_by_file, env_cfg.resolved_device()):
                     break
