@@ -333,10 +333,12 @@ def main(argv: list[str] | None = None) -> int:
             run_export_onnx(args)
             return 0
         if args.command == "soup":
-            from .training.soup import write_soup
+            from .training.soup import soup_weights, write_soup
 
             path = write_soup(args.out, args.policies, args.weights)
-            print(f"written: {path} (the mean of {len(args.policies)} policies' weights)")
+            weights = soup_weights(len(args.policies), args.weights)
+            mix = " + ".join(f"{w:.3g} x {name}" for w, name in zip(weights, args.policies, strict=True))
+            print(f"written: {path} ({mix}, weight by weight)")
             return 0
         if args.command == "compare":
             from .training.plots import compare_runs

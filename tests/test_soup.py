@@ -83,5 +83,6 @@ def test_the_cli_writes_a_soup_and_refuses_to_overwrite_an_ingredient(tmp_path, 
     out = tmp_path / "sub" / "soup.pt"
     assert cli(["soup", str(PIXELS[0]), str(PIXELS[1]), "--weights", "1", "3", "--out", str(out)]) == 0
     assert [e["weight"] for e in load_checkpoint(out, kind=POLICY_FORMAT)["init_policy"]["soup"]] == [0.25, 0.75]
+    assert f"0.25 x {PIXELS[0]} + 0.75 x {PIXELS[1]}" in capsys.readouterr().out
     assert cli(["soup", str(tmp_path / "missing.pt"), "--out", str(tmp_path / "x.pt")]) == 2
     assert "no checkpoint at" in capsys.readouterr().err
