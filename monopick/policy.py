@@ -22,7 +22,14 @@ from .training.expert import ScriptedExpert
 Policy = Callable[[dict[str, torch.Tensor]], torch.Tensor]
 BUILT_IN = ("expert", "random", "zero")
 PRETRAINED_DIR = Path(__file__).parent / "pretrained"
-PRETRAINED = ("paper-state.pt", "paper-pixels.pt", "ppo-state.pt", "paper-pixels-robust.pt", "paper-pixels-camera.pt")
+PRETRAINED = (
+    "paper-state.pt",
+    "paper-pixels.pt",
+    "ppo-state.pt",
+    "paper-pixels-robust.pt",
+    "paper-pixels-camera.pt",
+    "paper-pixels-look.pt",
+)
 """The policies shipped in ``monopick/pretrained`` (``monopick eval --pretrained``): the privileged state baseline
 and the eye-in-hand pixel policy, both distilled by DAgger (``monopick train --preset paper-state`` /
 ``paper-pixels``), PPO from scratch on the state (``--preset ppo-state``; every PPO file's name begins ``ppo-``),
@@ -31,7 +38,8 @@ monopick/pretrained/paper-pixels.pt``), for scenes lit or coloured otherwise, an
 the renderer's zooms and camera-mount offsets, for a camera a few millimetres off its mount: on the CPU
 (``--preset paper-pixels-camera-cpu``, twice: a quarter, then half of the training offsets, the second step three
 seeds averaged by ``monopick soup``), then on a GPU (``--preset paper-pixels-camera --env appearance_strength=1``,
-twice: the full training offsets)."""
+twice: the full training offsets); and the mean of that one's weights with its GPU fine-tune under the whole training
+look (``--env appearance=train --env appearance_strength=1``, ``monopick soup``), for other light and tints too."""
 
 
 def pretrained_paths() -> list[Path]:

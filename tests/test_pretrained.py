@@ -20,7 +20,7 @@ def test_shipped_policies_are_small_and_load():
         model, cfg, _ = load_actor_critic(path)
         modes.append(cfg.obs_mode)
         assert all(torch.isfinite(v).all() for v in model.state_dict().values() if v.is_floating_point())
-    assert modes == ["state", "pixels", "state", "pixels", "pixels"]
+    assert modes == ["state", "pixels", "state", "pixels", "pixels", "pixels"]
 
 
 def test_shipped_pixel_policy_exports_to_onnx_with_torchs_actions(tmp_path, rng):
