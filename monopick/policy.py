@@ -38,8 +38,11 @@ monopick/pretrained/paper-pixels.pt``), for scenes lit or coloured otherwise, an
 the renderer's zooms and camera-mount offsets, for a camera a few millimetres off its mount: on the CPU
 (``--preset paper-pixels-camera-cpu``, twice: a quarter, then half of the training offsets, the second step three
 seeds averaged by ``monopick soup``), then on a GPU (``--preset paper-pixels-camera --env appearance_strength=1``,
-twice: the full training offsets); and the mean of that one's weights with its GPU fine-tune under the whole training
-look (``--env appearance=train --env appearance_strength=1``, ``monopick soup``), for other light and tints too."""
+twice: the full training offsets); and the mean of the weights of two GPU fine-tunes, for other light and tints and a
+camera further off its mount too: one under the whole training look (``--env appearance=train --env
+appearance_strength=1``, from the earlier mean of that camera policy and its own fine-tune under that look), one under
+the camera's offsets with learner-side shifts, rotations and zooms of the images (``--env appearance_strength=1
+--ppo-augment-shift 3 --ppo-augment-rotate-deg 3 --ppo-augment-zoom 0.12``, from the camera policy)."""
 
 
 def pretrained_paths() -> list[Path]:

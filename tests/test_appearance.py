@@ -129,6 +129,8 @@ def test_held_out_perturbations_lie_outside_the_training_ranges():
             lo, hi = getattr(spec, field)
             train_lo, train_hi = getattr(train, field)
             assert hi < train_lo or lo > train_hi, (name, field)
+    mount, offset, angle = (PERTURBATIONS[name] for name in ("mount", "mount_offset", "mount_angle"))
+    assert (offset.mount_offset_m, angle.mount_angle_deg) == (mount.mount_offset_m, mount.mount_angle_deg)
 
 
 def test_env_draws_per_world_seeded_and_anew_at_each_reset():

@@ -47,10 +47,13 @@ PERTURBATIONS: dict[str, Perturbation] = {
     "noise": Perturbation(noise=(6.0, 10.0)),
     "zoom": Perturbation(zoom=(0.08, 0.12)),
     "mount": Perturbation(mount_offset_m=(0.008, 0.012), mount_angle_deg=(2.0, 3.0)),
+    "mount_offset": Perturbation(mount_offset_m=(0.008, 0.012)),
+    "mount_angle": Perturbation(mount_angle_deg=(2.0, 3.0)),
 }
 """``train`` for training (its light elevations include the benchmark scene's 35 deg), ``train_camera`` its camera
 geometry alone (zoom and mount offset: what no transform of the learner's images imitates); every other entry lies
-outside ``train``'s ranges in the aspect it perturbs (held out)."""
+outside ``train``'s ranges in the aspect it perturbs (held out); ``mount_offset`` and ``mount_angle`` are ``mount``'s
+two parts alone (which of them a policy fails)."""
 
 ASPECTS: tuple[str, ...] = ("light", "tint", "noise", "camera")
 """What ``EnvConfig.appearance_scaled`` names: the light (direction and strength), the shapes' tints, the sensor noise,
