@@ -1,12 +1,13 @@
 """The learner-side image augmentation (monopick.rl.augment): nothing at strength 0, shapes, dtypes and device kept,
 the stored images left alone, and each transform doing what its setting says."""
 
+import io
 import math
 
 import pytest
 import torch
 
-from monopick.rl.augment import Augmentation, augment_images
+from monopick.rl.augment import Augmentation, EpisodeWarp, augment_images
 from monopick.rl.config import ConfigError, UpdateConfig
 
 DEVICES = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
@@ -128,3 +129,77 @@ def test_strengths_are_learner_settings_checked_by_name():
         UpdateConfig(augment_brightness=1.5)
     with pytest.raises(ConfigError, match="augment_noise"):
         UpdateConfig(augment_noise=-1.0)
+
+
+def _dot_images(n: int, size: int = 21) -> torch.Tensor:
+    dot = torch.zeros(n, 3, size, size, dtype=torch.uint8)
+    dot[:, :, 9:12, 9:12] = 250
+    return dot
+
+
+def _centroids(images: torch.Tensor) -> torch.Tensor:
+    """(N, 2) row, column of each image's first-channel mass."""
+    size = images.shape[-1]
+    rows, cols = torch.meshgrid(torch.arange(size * 1.0), torch.arange(size * 1.0), indexing="ij")
+    weight = images[:, 0].float() / images[:, 0].float().sum(dim=(1, 2), keepdim=True)
+    return torch.stack([(weight * rows).sum(dim=(1, 2)), (weight * cols).sum(dim=(1, 2))], 1)
+
+
+def test_an_episode_warp_is_held_until_its_episode_ends_and_drawn_anew_when_the_next_begins(rng):
+    n, s = 128, float(rng.uniform(1.5, 3.0))
+    warp = EpisodeWarp(n, Augmentation(shift=s, rotate_deg=2.0, zoom=0.05), int(rng.integers(1 << 31)), "cpu")
+    raw = _dot_images(n)
+    before = raw.clone()
+    first = warp.observe({"rgb": raw, "cpe": torch.zeros(n, 3)}, None)
+    assert first["rgb"].dtype == torch.uint8 and first["rgb"].shape == raw.shape and torch.equal(raw, before)
+    start = _centroids(first["rgb"])
+    moved = (start - 10.0).abs()
+    assert float(moved.max()) <= s + 2 * 0.05 * 10 + 0.5  # the shift, and the zoom and turn of a dot 0..1 px off
+    assert float(moved.max(1).values.median()) > 0.3  # most envs look aside
+    for _ in range(3):  # no episode ends: every env keeps its warp
+        assert torch.equal(warp.observe({"rgb": raw}, torch.zeros(n, dtype=torch.bool))["rgb"], first["rgb"])
+    began = torch.as_tensor(rng.random(n) < 0.5)
+    again = warp.observe({"rgb": raw}, began)["rgb"]
+    assert torch.equal(again[~began], first["rgb"][~began])
+    changed = (again[began].float() - first["rgb"][began].float()).abs().flatten(1).sum(1) > 0
+    assert float(changed.float().mean()) > 0.9
+
+
+def test_an_episode_warp_spares_the_episodes_that_lose_its_share_and_does_nothing_at_strength_zero(rng):
+    n = 400
+    share = float(rng.uniform(0.3, 0.7))
+    warp = EpisodeWarp(n, Augmentation(shift=3.0, share=share), int(rng.integers(1 << 31)), "cpu")
+    raw = _dot_images(n)
+    out = warp.observe({"rgb": raw}, None)["rgb"]
+    plain = (out == raw).flatten(1).all(1)
+    assert bool(plain[~warp.warped].all()) and abs(float(warp.warped.float().mean()) - share) < 0.1
+    assert float((~plain).float().mean()) > share - 0.15
+    off = EpisodeWarp(n, Augmentation(brightness=0.3, noise=4.0), 0, "cpu")  # no geometry: nothing to hold
+    obs = {"rgb": raw}
+    assert off.observe(obs, None) is obs
+    state_only = {"cpe": torch.ones(n, 3)}
+    assert EpisodeWarp(n, Augmentation(shift=2.0), 0, "cpu").observe(state_only, None) is state_only
+
+
+def test_an_episode_warp_resumes_exactly_from_its_state(rng):
+    n = 32
+    aug = Augmentation(shift=2.5, rotate_deg=3.0, zoom=0.1, share=0.7)
+    a = EpisodeWarp(n, aug, int(rng.integers(1 << 31)), "cpu")
+    raw = _dot_images(n)
+    a.observe({"rgb": raw}, None)
+    buffer = io.BytesIO()
+    torch.save(a.state_dict(), buffer)
+    buffer.seek(0)
+    b = EpisodeWarp(n, aug, 12345, "cpu")
+    b.load_state_dict(torch.load(buffer, weights_only=True))
+    for _ in range(3):
+        began = torch.as_tensor(rng.random(n) < 0.3)
+        assert torch.equal(a.observe({"rgb": raw}, began)["rgb"], b.observe({"rgb": raw}, began)["rgb"])
+
+
+def test_episode_warp_settings_are_checked_by_name():
+    assert UpdateConfig(episode_shift=4.0, episode_share=0.5).episode_warp == Augmentation(shift=4.0, share=0.5)
+    with pytest.raises(ConfigError, match="episode_share"):
+        UpdateConfig(episode_share=1.5)
+    with pytest.raises(ConfigError, match="episode_zoom"):
+        UpdateConfig(episode_zoom=1.0)

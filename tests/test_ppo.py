@@ -258,6 +258,39 @@ def test_resume_from_state_dict_is_exact(obs_mode: str, device: str) -> None:
     assert b.lr == a.lr and b.optimizer.param_groups[0]["lr"] is b.lr_tensor
 
 
+class DotEnv(PointReachEnv):
+    """PointReachEnv whose images show a bright square at the same place in every step: any motion of it in what the
+    policy saw is a warp's."""
+
+    def _obs(self) -> dict[str, torch.Tensor]:
+        super()._obs()
+        self.buf["rgb"].zero_()
+        self.buf["rgb"][:, :, 14:18, 14:18] = 250
+        return self.buf
+
+
+@pytest.mark.parametrize("device", DEVICES)
+def test_episode_warps_are_what_the_policy_acts_on_and_the_rollout_stores_held_per_episode(device: str) -> None:
+    cfg = config(obs_mode="pixels", horizon=12, num_minibatches=2, mini_epochs=1, network="fast", episode_shift=4.0)
+    env = DotEnv(6, max_steps=4, seed=2, device=device)
+    runner = Runner(env, Learner.from_env(cfg, env))
+    runner.train_iteration()
+    images = runner.storage.obs["rgb"].float()  # (T, N, 3, H, W)
+    dones = runner.storage.dones  # (T, N): the step after t begins a new episode where dones[t]
+    raw = env.buf["rgb"].float()[None]
+    differs = (images - raw).abs().flatten(2).sum(2) > 0  # (T, N)
+    assert float(differs.float().mean()) > 0.8  # the policy saw the square moved
+    steady = ~dones[:-1]
+    same = (images[1:] == images[:-1]).flatten(2).all(2)
+    assert bool(same[steady].all()) and dones.any()  # one warp per episode
+    assert float(same[dones[:-1]].float().mean()) < 0.2  # a new one when the next began
+    warps = runner.warp.warps.clone()
+    restored = Runner(env, Learner.from_env(cfg, env))
+    restored.load_state_dict(torch.load(_roundtrip(runner.state_dict()), weights_only=True))
+    restored.restore_obs(env.buf)
+    assert torch.equal(restored.warp.warps, warps) and torch.equal(restored.obs["rgb"], runner.obs["rgb"])
+
+
 def _roundtrip(obj: object):  # noqa: ANN202
     import io
 

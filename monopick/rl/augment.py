@@ -11,11 +11,15 @@ copied as they are (a minibatch drawn at random makes them a random subset): a f
 plain images it was precise on beside the augmented ones. Every strength 0 returns the images unchanged. The
 geometric transforms are one bilinear resampling and the photometric ones one affine map per channel: on a CPU
 this is most of a DAgger update's time.
+
+:class:`EpisodeWarp` is the rollouts' side: one shift, rotation and zoom per env, drawn when its episode begins and
+held until it ends, on the images the policy acts on (and the rollout stores).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
 
 import torch
@@ -51,20 +55,30 @@ def _uniform(b: int, half_width: float, like: torch.Tensor, generator: torch.Gen
     return 1.0 + half_width * (2.0 * torch.rand(b, generator=generator, device=like.device) - 1.0)
 
 
-def _resample(images: torch.Tensor, aug: Augmentation, generator: torch.Generator) -> torch.Tensor:
-    """Shift, rotation and zoom of float ``images`` (B, C, H, W) in one bilinear resampling, edges replicated (a
-    camera turned a little on its mount sees about this; DrQ's padded random crop is the whole-pixel shift)."""
-    b, _, h, w = images.shape
-    device = images.device
+def _draw_warps(b: int, h: int, w: int, aug: Augmentation, generator: torch.Generator, device) -> torch.Tensor:
+    """(B, 2, 3) affine maps of ``affine_grid`` for a shift, rotation and zoom per image of H x W pixels."""
     angle = math.radians(aug.rotate_deg) * (2.0 * torch.rand(b, generator=generator, device=device) - 1.0)
-    scale = 1.0 / _uniform(b, aug.zoom, images, generator)  # sampling a smaller area enlarges the content
+    scale = 1.0 / (1.0 + aug.zoom * (2.0 * torch.rand(b, generator=generator, device=device) - 1.0))
     shift = aug.shift * (2.0 * torch.rand(2, b, generator=generator, device=device) - 1.0)
-    cos, sin = torch.cos(angle) * scale, torch.sin(angle) * scale
+    cos, sin = torch.cos(angle) * scale, torch.sin(angle) * scale  # sampling a smaller area enlarges the content
     # affine_grid's coordinates span [-1, 1] over the image: one pixel is 2 / W across, 2 / H down
     row_x = torch.stack([cos, -sin, 2.0 * shift[1] / w], -1)
     row_y = torch.stack([sin, cos, 2.0 * shift[0] / h], -1)
-    grid = nn.functional.affine_grid(torch.stack([row_x, row_y], 1), [b, 1, h, w], align_corners=False)
+    return torch.stack([row_x, row_y], 1)
+
+
+def _warp(images: torch.Tensor, warps: torch.Tensor) -> torch.Tensor:
+    """Float ``images`` (B, C, H, W) resampled through ``warps`` (B, 2, 3), bilinear, edges replicated (a camera
+    turned a little on its mount sees about this; DrQ's padded random crop is the whole-pixel shift)."""
+    b, _, h, w = images.shape
+    grid = nn.functional.affine_grid(warps, [b, 1, h, w], align_corners=False)
     return nn.functional.grid_sample(images, grid, mode="bilinear", padding_mode="border", align_corners=False)
+
+
+def _resample(images: torch.Tensor, aug: Augmentation, generator: torch.Generator) -> torch.Tensor:
+    """Shift, rotation and zoom of float ``images`` (B, C, H, W) in one bilinear resampling, a draw per image."""
+    b, _, h, w = images.shape
+    return _warp(images, _draw_warps(b, h, w, aug, generator, images.device))
 
 
 def _colour_gains(b: int, channels: int, aug: Augmentation, like: torch.Tensor, generator: torch.Generator):
@@ -108,3 +122,59 @@ def augment_images(images: torch.Tensor, aug: Augmentation, generator: torch.Gen
         out.add_(torch.randn(out.shape, generator=generator, device=out.device), alpha=aug.noise)
     out = out.clamp_(0.0, 255.0)
     return out.round_().to(images.dtype) if not images.dtype.is_floating_point else out.to(images.dtype)
+
+
+class EpisodeWarp:
+    """A shift, rotation and zoom drawn per env at the start of each episode and held until it ends, applied to the
+    rollouts' ``obs["rgb"]`` before the policy reads it (PPO and DAgger alike): the closed loop the policy acts in
+    sees a camera looking a little aside for a whole episode, as a camera turned on its mount does, where
+    :func:`augment_images` shows the update each image moved on its own. The policy acts on and is fitted on the
+    warped images (they are what the rollout stores), so PPO's ratios stay exact. ``aug``'s photometric strengths
+    are not used; ``aug.share`` is the chance that an episode draws a warp, the others seeing the images as
+    rendered. Every step is on the envs' device, without a host sync.
+
+    Args:
+        num_envs: N.
+        aug: the strengths (``UpdateConfig.episode_warp``); inactive geometry turns the whole thing off.
+        seed: of the draws' generator.
+        device: the envs' device.
+    """
+
+    def __init__(self, num_envs: int, aug: Augmentation, seed: int, device: torch.device | str) -> None:
+        self.aug = aug
+        self.device = torch.device(device)
+        self.generator = torch.Generator(device=self.device).manual_seed(int(seed))
+        self.warps = torch.zeros(num_envs, 2, 3, device=self.device)
+        self.warped = torch.zeros(num_envs, dtype=torch.bool, device=self.device)
+        """(N,) whether each env's episode draws a warp (``aug.share``); the others' images pass unchanged."""
+
+    @property
+    def active(self) -> bool:
+        return self.aug.shift > 0 or self.aug.rotate_deg > 0 or self.aug.zoom > 0
+
+    def observe(self, obs: Mapping[str, torch.Tensor], began: torch.Tensor | None) -> Mapping[str, torch.Tensor]:
+        """``obs`` with its ``"rgb"`` (N, C, H, W) warped per env; ``began`` bool (N,): the envs whose ``obs`` is
+        the first of a new episode, which draw a new warp first (None: every env, as after ``env.reset()``). An
+        inactive warp, or an ``obs`` without images, is returned as it is."""
+        if not self.active or "rgb" not in obs:
+            return obs
+        images = obs["rgb"]
+        n, _, h, w = images.shape
+        if began is None:
+            began = torch.ones(n, dtype=torch.bool, device=self.device)
+        warps = _draw_warps(n, h, w, self.aug, self.generator, self.device)
+        draws = torch.rand(n, generator=self.generator, device=self.device) < self.aug.share
+        self.warps = torch.where(began[:, None, None], warps, self.warps)
+        self.warped = torch.where(began, draws, self.warped)
+        out = _warp(images.float(), self.warps)
+        out = out.round_().clamp_(0.0, 255.0).to(images.dtype) if not images.dtype.is_floating_point else out
+        return dict(obs, rgb=torch.where(self.warped[:, None, None, None], out, images))
+
+    def state_dict(self) -> dict[str, torch.Tensor]:
+        """The episodes' warps and the generator, for an exact resume."""
+        return {"warps": self.warps, "warped": self.warped, "generator": self.generator.get_state()}
+
+    def load_state_dict(self, state: Mapping[str, torch.Tensor]) -> None:
+        self.warps = state["warps"].to(self.device).clone()
+        self.warped = state["warped"].to(self.device).clone()
+        self.generator.set_state(torch.as_tensor(state["generator"]).cpu())

@@ -119,6 +119,16 @@ class UpdateConfig:
     augment_share: float = 1.0
     """pixels mode: the share of each minibatch's images that are augmented, in (0, 1]; the others are fitted as
     rendered"""
+    episode_shift: float = 0.0
+    """pixels mode: in the rollouts, shift each episode's images by one draw of up to this many pixels along each
+    axis, held for the whole episode: what the policy acts on, and is fitted on (0 = off)"""
+    episode_rotate_deg: float = 0.0
+    """pixels mode: ... rotate each episode's images by one draw of up to this many degrees (0 = off)"""
+    episode_zoom: float = 0.0
+    """pixels mode: ... zoom each episode's images by one factor in [1 - this, 1 + this] (0 = off)"""
+    episode_share: float = 1.0
+    """pixels mode: the chance, in (0, 1], that an episode draws an episode_* warp; the others see the images as
+    rendered"""
 
     def __post_init__(self) -> None:
         for name in ("horizon", "mini_epochs", "num_minibatches"):
@@ -126,10 +136,11 @@ class UpdateConfig:
         _require(self.lr > 0, f"lr must be > 0, got {self.lr}")
         _require(self.augment_shift >= 0, f"augment_shift must be >= 0, got {self.augment_shift}")
         for name in ("augment_rotate_deg", "augment_zoom", "augment_brightness", "augment_contrast", "augment_color",
-                     "augment_noise"):  # fmt: skip
+                     "augment_noise", "episode_shift", "episode_rotate_deg", "episode_zoom"):  # fmt: skip
             _require(getattr(self, name) >= 0, f"{name} must be >= 0, got {getattr(self, name)}")
-        _require(0.0 < self.augment_share <= 1.0, f"augment_share must be in (0, 1], got {self.augment_share}")
-        for name in ("augment_zoom", "augment_brightness", "augment_contrast", "augment_color"):
+        for name in ("augment_share", "episode_share"):
+            _require(0.0 < getattr(self, name) <= 1.0, f"{name} must be in (0, 1], got {getattr(self, name)}")
+        for name in ("augment_zoom", "augment_brightness", "augment_contrast", "augment_color", "episode_zoom"):
             _require(
                 getattr(self, name) < 1, f"{name} must be < 1 (a factor in [1 - it, 1 + it]), got {getattr(self, name)}"
             )
@@ -144,6 +155,17 @@ class UpdateConfig:
             shift=self.augment_shift, rotate_deg=self.augment_rotate_deg, zoom=self.augment_zoom,
             brightness=self.augment_brightness, contrast=self.augment_contrast, color=self.augment_color,
             noise=self.augment_noise, share=self.augment_share,
+        )  # fmt: skip
+
+    @property
+    def episode_warp(self) -> Any:
+        """The ``episode_*`` settings as the :class:`monopick.rl.augment.Augmentation` of an
+        :class:`monopick.rl.augment.EpisodeWarp`."""
+        from .augment import Augmentation
+
+        return Augmentation(
+            shift=self.episode_shift, rotate_deg=self.episode_rotate_deg, zoom=self.episode_zoom,
+            share=self.episode_share,
         )  # fmt: skip
 
 
@@ -244,11 +266,11 @@ class DaggerConfig:
     variance of the moves the expert does make weighs them alike (benchmarks/RESULTS.md, issue #31)"""
     teacher_widen_at: float = 0.0
     """DAgger: a schedule for what the student sees, > 0 to use it: the geometric augmentation (augment_shift,
-    augment_rotate_deg, augment_zoom) and the env's appearance draws (EnvConfig.appearance) start at none of
-    their ranges and widen by teacher_widen_step of them after each fit at which the student's stack rate (the
-    held-out envs' with a holdout; over the episodes of about the last 10 iterations) is at least this, and
-    narrow by teacher_widen_step when it is below. 0: full strength from the start. The photometric augmentation
-    is not scheduled"""
+    augment_rotate_deg, augment_zoom, and the episode_* warps) and the env's appearance draws (EnvConfig.appearance)
+    start at none of their ranges and widen by teacher_widen_step of them after each fit at which the student's
+    stack rate (the held-out envs' with a holdout; over the episodes of about the last 10 iterations) is at least
+    this, and narrow by teacher_widen_step when it is below. 0: full strength from the start. The photometric
+    augmentation is not scheduled"""
     teacher_widen_step: float = 0.02
     """DAgger: the share of the full ranges one iteration of teacher_widen_at's schedule adds or removes, in (0, 1]"""
     teacher_lr_decay: int = 0

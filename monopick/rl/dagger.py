@@ -16,12 +16,12 @@ what the paper allows (RGB + CPE; the teacher is not deployed, like an asymmetri
    number's variance over the dataset plus ``teacher_variance_eps``: the gripper command (+-1) would otherwise drown
    the small pose deltas that decide whether the fingers end up around the cube.
 
-With ``teacher_widen_at``, what the student sees widens as it keeps up: the geometric augmentation (shift,
-rotation, zoom of its images) and the env's appearance draws start at none of their ranges; after each fit at
-which the student's recent stack rate is at least ``teacher_widen_at`` they grow by ``teacher_widen_step`` of the
-full ranges, and shrink by as much when it is below (a student that has to relearn where the cube sits in a moved
-image stops stacking for a while: the schedule waits for it, and backs off, instead of tearing the pretrained
-policy down at once).
+With ``teacher_widen_at``, what the student sees widens as it keeps up: the geometric augmentation (shift, rotation,
+zoom of its images, in the fit and the episode warps) and the env's appearance draws start at none of their ranges;
+after each fit at which the student's recent stack rate is at least ``teacher_widen_at`` they grow by
+``teacher_widen_step`` of the full ranges, and shrink by as much when it is below (a student that has to relearn
+where the cube sits in a moved image stops stacking for a while: the schedule waits for it, and backs off, instead
+of tearing the pretrained policy down at once).
 
 With ``teacher_warmup``, the first iterations only collect (the teacher drives every env, the held-out ones
 too), so that the loss weights of step 3 are the label variances of whole episodes, not of the start pose's.
@@ -46,7 +46,7 @@ import torch
 from torch import nn
 
 from . import distributed
-from .augment import augment_images
+from .augment import EpisodeWarp, augment_images
 from .config import ConfigError
 from .learner import Learner
 from .runner import EpisodeStats
@@ -89,6 +89,7 @@ class DaggerRunner:
         self.labels = torch.zeros(capacity, learner.action_dim, device=device)
         self.stored = 0  # pairs written so far; slot of pair i is i % capacity
         self.control_generator = torch.Generator(device=device).manual_seed(learner.cfg.seed * 2 + 3)
+        self.warp = EpisodeWarp(n, learner.cfg.update.episode_warp, learner.cfg.seed * 2 + 5, device)
         self.always_teacher = (torch.arange(n, device=device) < self.kept).unsqueeze(1)  # (N, 1) bool
         # Success rates count the student's episodes only; with a holdout, only those on never-trained scenes.
         self.counted = slice(self.trained, n) if self.held else slice(self.kept, n)
@@ -129,9 +130,14 @@ class DaggerRunner:
         return lr * (1.0 - (1.0 - cfg.teacher_lr_final) * progress)
 
     def reset(self) -> None:
-        self.obs = self.env.reset()
+        self.obs = self.warp.observe(self.env.reset(), None)
+
+    def restore_obs(self, obs: Obs) -> None:
+        """Keep the observation of an env restored from a checkpoint, warped as its episodes already draw."""
+        self.obs = self.warp.observe(obs, torch.zeros(self.env.num_envs, dtype=torch.bool, device=self.learner.device))
 
     def _apply_widening(self) -> None:
+        self.warp.aug = self.learner.cfg.update.episode_warp.with_geometry_scaled(self.widening)
         if self.learner.cfg.dagger.teacher_widen_at > 0 and getattr(self.env, "appearance", None) is not None:
             self.env.set_appearance_strength(self.widening)
 
@@ -174,6 +180,7 @@ class DaggerRunner:
             n, c = reward.shape[0], self.counted
             counted_info = {name: v[c] for name, v in info.items() if torch.is_tensor(v) and v.shape[:1] == (n,)}
             self.stats.update(reward[c], terminated[c].bool(), truncated[c].bool(), counted_info)
+            obs = self.warp.observe(obs, terminated.bool() | truncated.bool())
         self.obs = obs
 
     def _weights(self) -> torch.Tensor:
@@ -259,6 +266,7 @@ class DaggerRunner:
             "teacher": self.teacher.state_dict() if hasattr(self.teacher, "state_dict") else None,
             "widening": self.widening,
             "recent_episodes": self._recent.clone(),
+            "episode_warp": self.warp.state_dict(),
         }
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
@@ -277,3 +285,5 @@ class DaggerRunner:
             self.widening = float(state["widening"])
             self._recent = torch.as_tensor(state["recent_episodes"], dtype=torch.float64).clone()
             self._apply_widening()
+        if "episode_warp" in state:  # saved before the warps existed: none held
+            self.warp.load_state_dict(state["episode_warp"])

@@ -9,6 +9,7 @@ envs and computes GAE; per step::
     obs, r, term, trunc, info = env.step(a)
     r = r + gamma * V(o_t) * (trunc & ~term)             # time-out bootstrap (cfg.value_bootstrap)
     storage.add_outcome(r, term | trunc)
+    obs = warp.observe(obs, term | trunc)                # with episode warps (UpdateConfig.episode_*)
 
 then ``storage.compute_returns(learner.value(obs), gamma, lambda)``.
 :class:`EpisodeStats` keeps episode returns, lengths and success (= terminated) counts on
@@ -25,6 +26,7 @@ from typing import Any
 import torch
 
 from ..sim.buffers import PHASE_FLAGS
+from .augment import EpisodeWarp
 from .config import ConfigError
 from .learner import Learner
 from .ppo import PPO
@@ -178,11 +180,13 @@ def collect_rollout(
     obs: Obs,
     stats: EpisodeStats | None = None,
     starts: ExpertStarts | None = None,
+    warp: EpisodeWarp | None = None,
 ) -> Obs:
     """Fill ``storage`` (cleared first) with ``storage.num_steps`` steps from ``obs`` on
     and compute advantages/returns. Returns the observation after the last step (feed it
     to the next call). With ``starts``, the expert drives the envs it says (weight 0) and
-    ``stats`` counts only the episodes it did not start. No host sync happens here."""
+    ``stats`` counts only the episodes it did not start. With ``warp``, each step's new
+    observation is warped as its episode draws (``obs`` itself already is). No host sync happens here."""
     cfg = learner.cfg.ppo
     storage.clear()
     for _ in range(storage.num_steps):
@@ -201,6 +205,8 @@ def collect_rollout(
         if cfg.value_bootstrap:
             reward = bootstrap_timeouts(reward, out.value, terminated, truncated, cfg.gamma)
         storage.add_outcome(reward, terminated | truncated)
+        if warp is not None:
+            obs = warp.observe(obs, terminated | truncated)
     storage.compute_returns(learner.value(obs), cfg.gamma, cfg.gae_lambda)
     return obs
 
@@ -221,6 +227,7 @@ class Runner:
         self.obs: Obs | None = None
         self.env_steps = 0
         cfg = learner.cfg
+        self.warp = EpisodeWarp(env.num_envs, cfg.update.episode_warp, cfg.seed * 2 + 5, learner.device)
         self.starts: ExpertStarts | None = None
         if cfg.starts.expert_starts > 0:
             if expert is None:
@@ -231,7 +238,7 @@ class Runner:
 
     def reset(self) -> None:
         """``env.reset()`` and keep the observation; every env starts an episode."""
-        self.obs = self.env.reset()
+        self.obs = self.warp.observe(self.env.reset(), None)
         if self.starts is not None:
             self.starts.begin(torch.ones(self.env.num_envs, dtype=torch.bool, device=self.learner.device))
 
@@ -241,6 +248,7 @@ class Runner:
         return {
             "starts": self.starts.state_dict() if self.starts is not None else None,
             "stats": self.stats.state_dict(),
+            "episode_warp": self.warp.state_dict(),
         }
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
@@ -250,6 +258,12 @@ class Runner:
             self.starts.load_state_dict(state["starts"])
         if "stats" in state:  # checkpoints from before it was saved resume with the running episodes at zero
             self.stats.load_state_dict(state["stats"])
+        if "episode_warp" in state:  # saved before the warps existed: none held
+            self.warp.load_state_dict(state["episode_warp"])
+
+    def restore_obs(self, obs: Obs) -> None:
+        """Keep the observation of an env restored from a checkpoint, warped as its episodes already draw."""
+        self.obs = self.warp.observe(obs, torch.zeros(self.env.num_envs, dtype=torch.bool, device=self.learner.device))
 
     def train_iteration(self) -> dict[str, float]:
         """One rollout + one update; returns metrics (floats)."""
@@ -257,7 +271,7 @@ class Runner:
             self.reset()
         assert self.obs is not None
         t0 = time.perf_counter()
-        self.obs = collect_rollout(self.env, self.learner, self.storage, self.obs, self.stats, self.starts)
+        self.obs = collect_rollout(self.env, self.learner, self.storage, self.obs, self.stats, self.starts, self.warp)
         if self.learner.device.type == "cuda":
             torch.cuda.synchronize(self.learner.device)
         t1 = time.perf_counter()

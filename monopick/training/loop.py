@@ -106,7 +106,7 @@ def train_run(spec: RunSpec, resumed: dict[str, Any] | None = None) -> Path:
     if resumed is not None:
         learner.load_state_dict(resumed["learner"])
         runner.load_state_dict(resumed[runner_key])
-        runner.obs = env.load_state_dict(resumed["env_state"])
+        runner.restore_obs(env.load_state_dict(resumed["env_state"]))
         runner.env_steps = resumed["env_steps"]
         start_iteration, wall_offset = resumed["iteration"], resumed["wall_s"]
     log = MetricLog(spec.out, resume=resumed is not None) if leader else None
