@@ -160,3 +160,35 @@ def test_hand_off_plot_draws_every_row_and_tolerates_a_missing_one(tmp_path):
     path = plot_rows(rows, tmp_path / "bars.png")
     width, height = Image.open(path).size
     assert width >= 600 and height > 300
+
+
+def test_held_warp_hands_the_policy_each_episodes_held_warp_and_draws_anew_only_where_one_began(rng):
+    import torch
+
+    from benchmarks.held_warp import warped
+    from monopick.rl.augment import Augmentation, EpisodeWarp
+
+    n = 6
+    seen = []
+    warp = EpisodeWarp(
+        n, Augmentation(shift=2.0, rotate_deg=3.0, zoom=0.1), seed=int(rng.integers(1 << 30)), device="cpu"
+    )
+    act, on_step = warped(lambda obs: seen.append(obs["rgb"]) or torch.zeros(n, 7), warp)
+
+    def frame():
+        return {"rgb": torch.randint(0, 256, (n, 3, 16, 16), dtype=torch.uint8), "cpe": torch.zeros(n, 3)}
+
+    first = frame()
+    act(first)
+    warps_then = warp.warps.clone()
+    assert torch.equal(seen[-1], warp.observe(first, torch.zeros(n, dtype=torch.bool))["rgb"])
+    assert not torch.equal(seen[-1], first["rgb"])  # every env drew a warp at the reset
+    ended = torch.tensor([True, False, False, True, False, False])
+    on_step({}, torch.arange(n), ended, {})
+    act(frame())
+    assert torch.equal(warp.warps[~ended], warps_then[~ended])  # held through the episode
+    assert not torch.isclose(warp.warps[ended], warps_then[ended]).all(dim=(1, 2)).any()  # the new ones drew anew
+    on_step({}, torch.arange(n), torch.zeros(n, dtype=torch.bool), {})
+    kept = warp.warps.clone()
+    act(frame())
+    assert torch.equal(warp.warps, kept)
