@@ -192,6 +192,10 @@ def test_an_episode_warp_resumes_exactly_from_its_state(rng):
     buffer.seek(0)
     b = EpisodeWarp(n, aug, 12345, "cpu")
     b.load_state_dict(torch.load(buffer, weights_only=True))
+    drawn = b.generator.get_state()
+    assert torch.equal(b.apply({"rgb": raw})["rgb"], a.observe({"rgb": raw}, torch.zeros(n, dtype=torch.bool))["rgb"])
+    assert torch.equal(b.generator.get_state(), drawn)  # applying the held warps draws nothing
+    b.generator.set_state(a.generator.get_state())  # a drew once more above
     for _ in range(3):
         began = torch.as_tensor(rng.random(n) < 0.3)
         assert torch.equal(a.observe({"rgb": raw}, began)["rgb"], b.observe({"rgb": raw}, began)["rgb"])

@@ -289,6 +289,8 @@ def test_episode_warps_are_what_the_policy_acts_on_and_the_rollout_stores_held_p
     restored.load_state_dict(torch.load(_roundtrip(runner.state_dict()), weights_only=True))
     restored.restore_obs(env.buf)
     assert torch.equal(restored.warp.warps, warps) and torch.equal(restored.obs["rgb"], runner.obs["rgb"])
+    # restoring the observation draws nothing: the next episodes' warps are those the saved run would draw
+    assert torch.equal(restored.warp.generator.get_state(), runner.warp.generator.get_state())
 
 
 def _roundtrip(obj: object):  # noqa: ANN202

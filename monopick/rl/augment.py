@@ -44,21 +44,26 @@ class Augmentation:
     def active(self) -> bool:
         return any(getattr(self, name) for name in self.__dataclass_fields__ if name != "share")
 
+    @property
+    def moves_images(self) -> bool:
+        """Whether any geometric strength (shift, rotation, zoom) is on."""
+        return self.shift > 0 or self.rotate_deg > 0 or self.zoom > 0
+
     def with_geometry_scaled(self, scale: float) -> Augmentation:
         """The same with shift, rotation and zoom at ``scale`` (0..1) of their strengths (DAgger's widening
         schedule); the photometric ones unchanged."""
         return replace(self, shift=self.shift * scale, rotate_deg=self.rotate_deg * scale, zoom=self.zoom * scale)
 
 
-def _uniform(b: int, half_width: float, like: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
+def _uniform(b: int, half_width: float, device: torch.device, generator: torch.Generator) -> torch.Tensor:
     """(B,) draws in [1 - half_width, 1 + half_width]."""
-    return 1.0 + half_width * (2.0 * torch.rand(b, generator=generator, device=like.device) - 1.0)
+    return 1.0 + half_width * (2.0 * torch.rand(b, generator=generator, device=device) - 1.0)
 
 
 def _draw_warps(b: int, h: int, w: int, aug: Augmentation, generator: torch.Generator, device) -> torch.Tensor:
     """(B, 2, 3) affine maps of ``affine_grid`` for a shift, rotation and zoom per image of H x W pixels."""
     angle = math.radians(aug.rotate_deg) * (2.0 * torch.rand(b, generator=generator, device=device) - 1.0)
-    scale = 1.0 / (1.0 + aug.zoom * (2.0 * torch.rand(b, generator=generator, device=device) - 1.0))
+    scale = 1.0 / _uniform(b, aug.zoom, device, generator)
     shift = aug.shift * (2.0 * torch.rand(2, b, generator=generator, device=device) - 1.0)
     cos, sin = torch.cos(angle) * scale, torch.sin(angle) * scale  # sampling a smaller area enlarges the content
     # affine_grid's coordinates span [-1, 1] over the image: one pixel is 2 / W across, 2 / H down
@@ -86,10 +91,10 @@ def _colour_gains(b: int, channels: int, aug: Augmentation, like: torch.Tensor, 
     every stacked frame (channels ``3k + i`` are colour ``i`` of frame ``k``)."""
     gain = torch.ones(b, channels, device=like.device)
     if aug.brightness > 0:
-        gain = gain * _uniform(b, aug.brightness, like, generator)[:, None]
+        gain = gain * _uniform(b, aug.brightness, like.device, generator)[:, None]
     if aug.color > 0:
         colours = 3 if channels % 3 == 0 else channels
-        per_colour = _uniform(b * colours, aug.color, like, generator).view(b, colours)
+        per_colour = _uniform(b * colours, aug.color, like.device, generator).view(b, colours)
         gain = gain * per_colour.repeat(1, channels // colours)
     return gain
 
@@ -105,7 +110,7 @@ def augment_images(images: torch.Tensor, aug: Augmentation, generator: torch.Gen
             out[:count] = augment_images(images[:count], replace(aug, share=1.0), generator)
         return out
     b, channels = images.shape[:2]
-    if aug.shift > 0 or aug.rotate_deg > 0 or aug.zoom > 0:
+    if aug.moves_images:
         out = _resample(images.float(), aug, generator)
     else:  # a copy: the steps below work in place, and the caller's images must stay as they were
         out = images.to(torch.float32, copy=True)
@@ -114,7 +119,7 @@ def augment_images(images: torch.Tensor, aug: Augmentation, generator: torch.Gen
         gain = _colour_gains(b, channels, aug, out, generator)
         offset = torch.zeros_like(gain)
         if aug.contrast > 0:
-            contrast = _uniform(b, aug.contrast, out, generator)[:, None]
+            contrast = _uniform(b, aug.contrast, out.device, generator)[:, None]
             offset = (1.0 - contrast) * out.mean(dim=(1, 2, 3))[:, None] * gain
             gain = gain * contrast
         out = torch.addcmul(offset[:, :, None, None], out, gain[:, :, None, None])
@@ -150,7 +155,7 @@ class EpisodeWarp:
 
     @property
     def active(self) -> bool:
-        return self.aug.shift > 0 or self.aug.rotate_deg > 0 or self.aug.zoom > 0
+        return self.aug.moves_images
 
     def observe(self, obs: Mapping[str, torch.Tensor], began: torch.Tensor | None) -> Mapping[str, torch.Tensor]:
         """``obs`` with its ``"rgb"`` (N, C, H, W) warped per env; ``began`` bool (N,): the envs whose ``obs`` is
@@ -158,14 +163,21 @@ class EpisodeWarp:
         inactive warp, or an ``obs`` without images, is returned as it is."""
         if not self.active or "rgb" not in obs:
             return obs
-        images = obs["rgb"]
-        n, _, h, w = images.shape
+        n, _, h, w = obs["rgb"].shape
         if began is None:
             began = torch.ones(n, dtype=torch.bool, device=self.device)
         warps = _draw_warps(n, h, w, self.aug, self.generator, self.device)
         draws = torch.rand(n, generator=self.generator, device=self.device) < self.aug.share
         self.warps = torch.where(began[:, None, None], warps, self.warps)
         self.warped = torch.where(began, draws, self.warped)
+        return self.apply(obs)
+
+    def apply(self, obs: Mapping[str, torch.Tensor]) -> Mapping[str, torch.Tensor]:
+        """``obs`` warped by the warps the episodes already hold, drawing nothing (an observation restored from a
+        checkpoint, whose episodes go on); as :meth:`observe` for an inactive warp or an ``obs`` without images."""
+        if not self.active or "rgb" not in obs:
+            return obs
+        images = obs["rgb"]
         out = _warp(images.float(), self.warps)
         out = out.round_().clamp_(0.0, 255.0).to(images.dtype) if not images.dtype.is_floating_point else out
         return dict(obs, rgb=torch.where(self.warped[:, None, None, None], out, images))

@@ -134,7 +134,7 @@ class DaggerRunner:
 
     def restore_obs(self, obs: Obs) -> None:
         """Keep the observation of an env restored from a checkpoint, warped as its episodes already draw."""
-        self.obs = self.warp.observe(obs, torch.zeros(self.env.num_envs, dtype=torch.bool, device=self.learner.device))
+        self.obs = self.warp.apply(obs)
 
     def _apply_widening(self) -> None:
         self.warp.aug = self.learner.cfg.update.episode_warp.with_geometry_scaled(self.widening)

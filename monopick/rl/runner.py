@@ -263,7 +263,7 @@ class Runner:
 
     def restore_obs(self, obs: Obs) -> None:
         """Keep the observation of an env restored from a checkpoint, warped as its episodes already draw."""
-        self.obs = self.warp.observe(obs, torch.zeros(self.env.num_envs, dtype=torch.bool, device=self.learner.device))
+        self.obs = self.warp.apply(obs)
 
     def train_iteration(self) -> dict[str, float]:
         """One rollout + one update; returns metrics (floats)."""
