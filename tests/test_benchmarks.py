@@ -192,3 +192,26 @@ def test_held_warp_hands_the_policy_each_episodes_held_warp_and_draws_anew_only_
     kept = warp.warps.clone()
     act(frame())
     assert torch.equal(warp.warps, kept)
+
+
+def test_encoder_invariance_fits_each_network_to_the_expert_and_scores_it_per_condition(rng):
+    import torch
+
+    from benchmarks.encoder_invariance import collect, fit, measure, score
+    from monopick.rl.augment import Augmentation
+
+    seed = int(rng.integers(1000))
+    data = collect("none", 2, 24, seed, "cpu", 32)
+    assert data["rgb"].dtype == torch.uint8 and data["rgb"].shape == (48, 3, 32, 32)
+    assert data["cpe"].shape == (48, 3) and data["action"].shape == (48, 7) and data["phase"].shape == (48,)
+    plain = Augmentation()
+    untrained = fit("keypoints", data, plain, 0, 16, 1e-3, seed)
+    fitted = fit("keypoints", data, Augmentation(shift=1.0), 150, 16, 1e-3, seed)
+    assert score(fitted, data, plain, seed)["pos_rms"] < 0.7 * score(untrained, data, plain, seed)["pos_rms"]
+
+    rows = measure(["fast"], plain, ["zoom"], 2, 8, 2, device="cpu", seed=seed, image_size=32, batch=8)
+    assert [(row["network"], row["condition"]) for row in rows] == [("fast", c) for c in ("none", "warped", "zoom")]
+    none, warped, _ = rows
+    assert none["ratio"] == 1.0 and warped["pos_rms"] == none["pos_rms"]  # warps of strength 0 change nothing
+    assert warped["near_pos_rms"] == none["near_pos_rms"] and none["near_ratio"] in (1.0, None)
+    assert all(0.0 <= row["gripper_agree"] <= 1.0 and row["pos_rms"] > 0 for row in rows)
