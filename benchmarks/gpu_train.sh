@@ -7,7 +7,8 @@
 # every run exactly. Only 8 files come back from a device call: every run's metrics.csv, policy.pt, plots and log,
 # and the evaluation, come back as one archive, $OUT/runs.tar.gz (or ./gpu_out); it is written once training ends
 # and again after the evaluation, so a call cut short during the evaluation still returns the policies.
-# INIT=NAME=FILE[,NAME=FILE] starts a new run from a policy file's weights (`monopick train --init-policy`).
+# INIT=NAME=FILE[,NAME=FILE] starts a new run from a policy file's weights (`monopick train --init-policy`);
+# NAME=partial:FILE loads only what the run's network shares with the file's (`--init-partial`).
 # PERTURB="dim mount ..." adds a Table 1 row per held-out image perturbation to the evaluation (`--perturb`).
 # Usage on the device machine:
 #   MINUTES=7 RUNS="pixels=paper-pixels state=paper-state" sh benchmarks/gpu_train.sh
@@ -36,7 +37,11 @@ for run in $RUNS; do
   name=${run%%=*}
   init=""
   for pair in $(echo "${INIT:-}" | tr ',' ' '); do
-    [ "${pair%%=*}" = "$name" ] && init="--init-policy ${pair#*=}"
+    [ "${pair%%=*}" = "$name" ] || continue
+    case ${pair#*=} in
+      partial:*) init="--init-policy ${pair#*=partial:} --init-partial" ;;
+      *) init="--init-policy ${pair#*=}" ;;
+    esac
   done
   # shellcheck disable=SC2046,SC2086
   python3 -m monopick.train --preset $(echo "${run#*=}" | tr ',' ' ') --max-minutes "$MINUTES" \

@@ -72,6 +72,13 @@ def build_parser(learner_defaults: TrainConfig | None = None) -> argparse.Argume
         "trained with the same network, image size and frame stack; optimiser, dataset and envs start afresh "
         "(goes on from a shipped policy, or from one whose checkpoint was lost)",
     )
+    parser.add_argument(
+        "--init-partial",
+        action="store_true",
+        help="with --init-policy: load only the tensors whose names and shapes this run's network shares with the "
+        "file's, which may be another --ppo-network (a fast policy's first convolutions, CPE branch and head into a "
+        "keypoints student); the rest start fresh",
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.add_argument("--verbose", action="store_true", help="also print Warp's kernel-module load messages")
     parser.add_argument(
@@ -240,6 +247,8 @@ def train(argv: list[str] | None = None) -> Path:
     path = checkpoint_path(out, int(os.environ.get("RANK", "0")))
     if args.resume and args.init_policy:
         raise ValueError("--init-policy starts a new run; --resume continues one: pass one of them")
+    if args.init_partial and not args.init_policy:
+        raise ValueError("--init-partial says how to load --init-policy: pass the policy file too")
     resumed = load_checkpoint(path) if args.resume else None
     if resumed is not None:
         conflicts = _settings_against_run(args, argv, resumed)
@@ -269,6 +278,7 @@ def train(argv: list[str] | None = None) -> Path:
         watch_video=args.watch_video,
         quiet=args.quiet,
         init_policy=args.init_policy,
+        init_partial=args.init_partial,
     )
     return train_run(spec, resumed)
 

@@ -346,3 +346,39 @@ def test_a_policy_trained_on_the_shorter_state_acts_the_same_loaded_or_widened_f
         widened = learner.model.actor_mean(learner.model.normalize_obs({"state": state_flipped}))
     torch.testing.assert_close(widened, loaded, rtol=1e-5, atol=1e-5)
     assert torch.all(learner.model.log_std == -1.0)  # DAgger never trained its std: the run's initial one
+
+
+def test_a_partial_init_loads_what_a_keypoints_student_shares_with_a_fast_policy_and_keeps_the_rest_fresh(rng):
+    """``--init-partial``: the shipped fast pixel policy's first convolutions, CPE branch, head and normalisers go
+    into a keypoints student; its third convolution and image layer keep the student's own initialisation; without
+    the flag the other preset is refused, naming the flag."""
+    from monopick.policy import PRETRAINED_DIR
+    from monopick.training.checkpoints import (
+        POLICY_FORMAT,
+        init_from_policy,
+        learner_config,
+        load_checkpoint,
+        network_weights,
+    )
+
+    path = PRETRAINED_DIR / "paper-pixels-look.pt"
+    data = load_checkpoint(path, kind=POLICY_FORMAT)
+    cfg = learner_config(data).replace(network="keypoints", seed=int(rng.integers(1 << 20)))
+    env_cfg = EnvConfig(image_size=data["env_config"]["image_size"])
+
+    def student() -> Learner:
+        return Learner(cfg, image_size=env_cfg.image_size, state_dim=24)
+
+    with pytest.raises(ValueError, match="network='fast'.*--init-partial"):
+        init_from_policy(path, student(), env_cfg)
+    learner, fresh = student(), student().model.state_dict()
+    origin = init_from_policy(path, learner, env_cfg, partial=True)
+    trained, loaded = network_weights(data), learner.model.state_dict()
+    assert {"actor_encoder.convs.4.weight", "actor_encoder.fc.0.weight"} <= set(origin["fresh"])
+    assert "actor_encoder.convs.0.weight" not in origin["fresh"] and "mu.weight" not in origin["fresh"]
+    for name, value in loaded.items():
+        if name in origin["fresh"]:
+            assert torch.equal(value, fresh[name]), name
+        elif name != "log_std":  # DAgger never trained its std: the run's initial one
+            assert torch.equal(value, trained[name]), name
+    assert len(origin["fresh"]) < len(loaded) / 2

@@ -108,14 +108,17 @@ def write_policy(
     )
 
 
-def init_from_policy(path: str | Path, learner: Learner, env_cfg: EnvConfig) -> dict[str, Any]:
+def init_from_policy(path: str | Path, learner: Learner, env_cfg: EnvConfig, partial: bool = False) -> dict[str, Any]:
     """Load the network weights of a policy file or checkpoint into ``learner.model``; returns where they came
-    from (``{"path", "env_steps"}``). ``ValueError`` naming both sides when the file's networks do not fit. A file
-    trained on a shorter privileged state is widened (:func:`widen_state_inputs`); one trained by DAgger keeps this
-    run's ``init_log_std`` (DAgger fits the mean alone)."""
+    from (``{"path", "env_steps"}``, with ``partial``: also ``"fresh"``, the names of this network's tensors left at
+    their initialisation). ``ValueError`` naming both sides when the file's networks do not fit. A file trained on a
+    shorter privileged state is widened (:func:`widen_state_inputs`); one trained by DAgger keeps this run's
+    ``init_log_std`` (DAgger fits the mean alone). With ``partial`` the file's network preset may differ: every
+    tensor whose name and shape this run's network shares is loaded (a ``fast`` policy's first two convolutions,
+    CPE branch, head and normalisers into a ``keypoints`` student), the rest keep their fresh initialisation."""
     data = load_checkpoint(path, kind=POLICY_FORMAT)
     trained, ours = learner_config(data).model, learner.cfg.model
-    fields = ["obs_mode", "network", "frame_stack", "asymmetric_critic"]
+    fields = ["obs_mode", "frame_stack", "asymmetric_critic"] + ([] if partial else ["network"])
     if ours.frame_stack > 1:  # the same weights would see frames spaced differently
         fields.append("frame_stride")
     mismatched = [f"{f}={getattr(trained, f)!r} (this run: {getattr(ours, f)!r})" for f in fields
@@ -124,12 +127,19 @@ def init_from_policy(path: str | Path, learner: Learner, env_cfg: EnvConfig) -> 
     if ours.obs_mode == "pixels" and size != env_cfg.image_size:
         mismatched.append(f"image_size={size} (this run: {env_cfg.image_size})")
     if mismatched:
-        raise ValueError(f"--init-policy {path} was trained with {', '.join(mismatched)}")
+        hint = "" if partial or trained.network == ours.network else " (--init-partial loads what the networks share)"
+        raise ValueError(f"--init-policy {path} was trained with {', '.join(mismatched)}{hint}")
     weights = widen_state_inputs(network_weights(data), learner.model.state_dim)
     if learner_config(data).dagger.teacher == "expert":  # DAgger never trains the std: keep this run's initial one
         weights["log_std"] = learner.model.log_std.detach().clone()
+    origin = {"path": str(path), "env_steps": int(data.get("env_steps", 0))}
+    if partial:
+        own = learner.model.state_dict()
+        shared = {k: v for k, v in weights.items() if k in own and own[k].shape == v.shape}
+        origin["fresh"] = sorted(set(own) - set(shared))
+        weights = own | shared
     learner.model.load_state_dict(weights)
-    return {"path": str(path), "env_steps": int(data.get("env_steps", 0))}
+    return origin
 
 
 def widen_state_inputs(weights: dict[str, torch.Tensor], state_dim: int | None) -> dict[str, torch.Tensor]:

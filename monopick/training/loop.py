@@ -69,6 +69,9 @@ class RunSpec:
     """No progress bar."""
     init_policy: str | None = None
     """Start from the network weights of this policy file (a new run only)."""
+    init_partial: bool = False
+    """With ``init_policy``: load only the tensors whose names and shapes this run's network shares with the file's
+    (another network preset allowed); the rest start fresh."""
 
 
 def checkpoint_path(out: Path, rank: int) -> Path:
@@ -102,7 +105,7 @@ def train_run(spec: RunSpec, resumed: dict[str, Any] | None = None) -> Path:
     start_iteration, wall_offset = 0, 0.0
     initialised_from = resumed.get("init_policy") if resumed is not None else None
     if spec.init_policy:
-        initialised_from = init_from_policy(spec.init_policy, learner, env_cfg)
+        initialised_from = init_from_policy(spec.init_policy, learner, env_cfg, spec.init_partial)
     if resumed is not None:
         learner.load_state_dict(resumed["learner"])
         runner.load_state_dict(resumed[runner_key])
