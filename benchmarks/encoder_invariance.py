@@ -27,7 +27,7 @@ from tqdm import tqdm
 from benchmarks.common import report
 from benchmarks.imitation_error import PHASES, expert_rollout
 from monopick import EnvConfig, PickPlaceEnv
-from monopick.render.perturbations import HELD_OUT
+from monopick.render.perturbations import HELD_OUT, TRAINING_LOOKS
 from monopick.rl.augment import Augmentation, augment_images
 from monopick.rl.config import ModelConfig
 from monopick.rl.networks import PRESETS, ActorCritic
@@ -106,10 +106,11 @@ def measure(
     image_size: int = 64,
     batch: int = 256,
     lr: float = 3e-4,
+    train_look: str = "none",
 ) -> list[dict]:
     """One row per (network, condition): as rendered, ``warped`` (the fit's own warps) and each of ``perturbs``,
-    on rollouts of the draw ``seed + 1`` (the fit's are ``seed``'s)."""
-    train = collect("none", num_envs, steps, seed, device, image_size)
+    on rollouts of the draw ``seed + 1`` (the fit's are ``seed``'s, rendered under ``train_look``)."""
+    train = collect(train_look, num_envs, steps, seed, device, image_size)
     tests = {look: collect(look, num_envs, steps, seed + 1, device, image_size) for look in ("none", *perturbs)}
     plain = Augmentation()
     rows = []
@@ -119,7 +120,7 @@ def measure(
         conditions += [(look, tests[look], plain) for look in perturbs]
         base = None
         for name, data, condition_warps in conditions:
-            row = {"benchmark": "encoder_invariance", "network": network, "condition": name}
+            row = {"benchmark": "encoder_invariance", "network": network, "train_look": train_look, "condition": name}
             row |= score(model, data, condition_warps, seed)
             base = base or row
             row["ratio"] = round(row["pos_rms"] / base["pos_rms"], 2)
@@ -136,6 +137,9 @@ def main() -> None:
     parser.add_argument("--rotate-deg", type=float, default=2.0, help="the fit's largest turn, degrees")
     parser.add_argument("--zoom", type=float, default=0.1, help="the fit's zoom in [1 - zoom, 1 + zoom]")
     parser.add_argument("--perturb", nargs="*", choices=HELD_OUT, default=["zoom", "mount_angle"])
+    parser.add_argument(
+        "--train-look", choices=("none", *TRAINING_LOOKS), default="none", help="how the fit's rollouts are rendered"
+    )
     parser.add_argument("--num-envs", type=int, default=32)
     parser.add_argument("--steps", type=int, default=200, help="expert steps per env, for the fit and each test")
     parser.add_argument("--fit-steps", type=int, default=2000, help="Adam steps of each network's fit")
@@ -146,7 +150,15 @@ def main() -> None:
         parser.error("--shift and --rotate-deg must be >= 0 and --zoom in [0, 1)")
     warps = Augmentation(shift=args.shift, rotate_deg=args.rotate_deg, zoom=args.zoom)
     rows = measure(
-        args.networks, warps, args.perturb, args.num_envs, args.steps, args.fit_steps, args.device, args.seed
+        args.networks,
+        warps,
+        args.perturb,
+        args.num_envs,
+        args.steps,
+        args.fit_steps,
+        args.device,
+        args.seed,
+        train_look=args.train_look,
     )
     report(rows, ("network", "condition", "pos_rms", "near_pos_rms", "gripper_agree", "ratio", "near_ratio"))
 

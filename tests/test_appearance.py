@@ -117,18 +117,20 @@ def test_a_tint_changes_only_the_pixels_of_its_shape(scene):
 def test_held_out_perturbations_lie_outside_the_training_ranges():
     train = PERTURBATIONS["train"]
     assert set(HELD_OUT) | set(TRAINING_LOOKS) == set(PERTURBATIONS) and not set(HELD_OUT) & set(TRAINING_LOOKS)
-    camera_only = PERTURBATIONS["train_camera"]  # train's camera geometry, nothing else
-    for field in Perturbation.__dataclass_fields__:
+    camera_only, wide = PERTURBATIONS["train_camera"], PERTURBATIONS["train_camera_wide"]
+    for field in Perturbation.__dataclass_fields__:  # train's camera geometry, nothing else; wide at 1.5 times it
         geometry = field.startswith(("zoom", "mount"))
         assert getattr(camera_only, field) == (getattr(train, field) if geometry else None), field
+        widened = tuple(1.5 * bound for bound in getattr(train, field)) if geometry else None
+        assert getattr(wide, field) == (pytest.approx(widened) if geometry else None), field
     for name in HELD_OUT:
         spec = PERTURBATIONS[name]
         aspects = [f for f in Perturbation.__dataclass_fields__ if getattr(spec, f) is not None]
         assert aspects, name
-        for field in aspects:
+        for field, look in ((f, look) for f in aspects for look in TRAINING_LOOKS):
             lo, hi = getattr(spec, field)
-            train_lo, train_hi = getattr(train, field)
-            assert hi < train_lo or lo > train_hi, (name, field)
+            trained = getattr(PERTURBATIONS[look], field)
+            assert trained is None or hi < trained[0] or lo > trained[1], (name, field, look)
     mount, offset, angle = (PERTURBATIONS[name] for name in ("mount", "mount_offset", "mount_angle"))
     assert (offset.mount_offset_m, angle.mount_angle_deg) == (mount.mount_offset_m, mount.mount_angle_deg)
 

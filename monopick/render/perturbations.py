@@ -40,6 +40,7 @@ PERTURBATIONS: dict[str, Perturbation] = {
         mount_angle_deg=(0.0, 1.0),
     ),  # fmt: skip
     "train_camera": Perturbation(zoom=(0.0, 0.04), mount_offset_m=(0.0, 0.004), mount_angle_deg=(0.0, 1.0)),
+    "train_camera_wide": Perturbation(zoom=(0.0, 0.06), mount_offset_m=(0.0, 0.006), mount_angle_deg=(0.0, 1.5)),
     "low_sun": Perturbation(light_elevation_deg=(10.0, 22.0)),
     "dim": Perturbation(light_scale=(0.4, 0.55)),
     "bright": Perturbation(light_scale=(1.5, 1.8)),
@@ -51,7 +52,9 @@ PERTURBATIONS: dict[str, Perturbation] = {
     "mount_angle": Perturbation(mount_angle_deg=(2.0, 3.0)),
 }
 """``train`` for training (its light elevations include the benchmark scene's 35 deg), ``train_camera`` its camera
-geometry alone (zoom and mount offset: what no transform of the learner's images imitates); every other entry lies
+geometry alone (zoom and mount offset: what no transform of the learner's images imitates), ``train_camera_wide``
+the same at 1.5 times its ranges (still three quarters of the held-out ``zoom``'s and ``mount``'s smallest); every
+other entry lies
 outside ``train``'s ranges in the aspect it perturbs (held out); ``mount_offset`` and ``mount_angle`` are ``mount``'s
 two parts alone (which of them a policy fails)."""
 
@@ -71,7 +74,7 @@ def parse_aspects(text: str) -> frozenset[str]:
     return frozenset(names)
 
 
-TRAINING_LOOKS: tuple[str, ...] = ("train", "train_camera")
+TRAINING_LOOKS: tuple[str, ...] = ("train", "train_camera", "train_camera_wide")
 """The entries of :data:`PERTURBATIONS` meant for training."""
 HELD_OUT: tuple[str, ...] = tuple(name for name in PERTURBATIONS if name not in TRAINING_LOOKS)
 """The held-out perturbations (``monopick eval --perturb``)."""
