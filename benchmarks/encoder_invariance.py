@@ -76,20 +76,23 @@ def fit(
 def score(model: ActorCritic, data: Dataset, warps: Augmentation, seed: int, batch: int = 1024) -> dict[str, float]:
     """``pos_rms`` and ``gripper_agree`` of ``model``'s mean action against ``data``'s, each image warped by
     ``warps`` (all strengths 0: as they are); ``near_pos_rms`` over the steps of the ``near`` phase alone (within
-    5 cm of the white cube, not grasped: where a drift becomes a missed grasp)."""
+    5 cm of the white cube, not grasped: where a drift becomes a missed grasp), ``near_xyz_rms`` its three axes
+    (the action's x, y, z) apart."""
     generator = torch.Generator(device=data["rgb"].device).manual_seed(seed)
     squared, agree = [], []
     for start in range(0, data["rgb"].shape[0], batch):
         rgb = augment_images(data["rgb"][start : start + batch], warps, generator)
         own = model.actor_mean(model.normalize_obs({"rgb": rgb, "cpe": data["cpe"][start : start + batch]}))
         target = data["action"][start : start + batch]
-        squared.append((own[:, :3] - target[:, :3]).double().square().mean(1))
+        squared.append((own[:, :3] - target[:, :3]).double().square())
         agree.append(((own[:, 6] >= 0) == (target[:, 6] >= 0)).double())
-    error, agreement = torch.cat(squared), torch.cat(agree)
+    per_axis, agreement = torch.cat(squared), torch.cat(agree)
+    error = per_axis.mean(1)
     near = data["phase"] == PHASES.index("near")
     return {
         "pos_rms": round(float(error.mean().sqrt()), 4),
         "near_pos_rms": round(float(error[near].mean().sqrt()), 4) if near.any() else None,
+        "near_xyz_rms": [round(float(v), 4) for v in per_axis[near].mean(0).sqrt()] if near.any() else None,
         "gripper_agree": round(float(agreement.mean()), 3),
     }
 
@@ -160,7 +163,17 @@ def main() -> None:
         args.seed,
         train_look=args.train_look,
     )
-    report(rows, ("network", "condition", "pos_rms", "near_pos_rms", "gripper_agree", "ratio", "near_ratio"))
+    columns = (
+        "network",
+        "condition",
+        "pos_rms",
+        "near_pos_rms",
+        "near_xyz_rms",
+        "gripper_agree",
+        "ratio",
+        "near_ratio",
+    )
+    report(rows, columns)
 
 
 if __name__ == "__main__":

@@ -201,13 +201,16 @@ def test_encoder_invariance_fits_each_network_to_the_expert_and_scores_it_per_co
     from monopick.rl.augment import Augmentation
 
     seed = int(rng.integers(1000))
-    data = collect("none", 2, 24, seed, "cpu", 32)
-    assert data["rgb"].dtype == torch.uint8 and data["rgb"].shape == (48, 3, 32, 32)
-    assert data["cpe"].shape == (48, 3) and data["action"].shape == (48, 7) and data["phase"].shape == (48,)
+    data = collect("none", 2, 40, seed, "cpu", 32)
+    assert data["rgb"].dtype == torch.uint8 and data["rgb"].shape == (80, 3, 32, 32)
+    assert data["cpe"].shape == (80, 3) and data["action"].shape == (80, 7) and data["phase"].shape == (80,)
     plain = Augmentation()
     untrained = fit("keypoints", data, plain, 0, 16, 1e-3, seed)
     fitted = fit("keypoints", data, Augmentation(shift=1.0), 150, 16, 1e-3, seed)
-    assert score(fitted, data, plain, seed)["pos_rms"] < 0.7 * score(untrained, data, plain, seed)["pos_rms"]
+    scored = score(fitted, data, plain, seed)
+    assert scored["pos_rms"] < 0.7 * score(untrained, data, plain, seed)["pos_rms"]
+    xyz = torch.tensor(scored["near_xyz_rms"])  # 40 expert steps reach the cube: the near phase has steps
+    assert abs(float(xyz.square().mean().sqrt()) - scored["near_pos_rms"]) < 1e-3
 
     rows = measure(["fast"], plain, ["zoom"], 2, 8, 2, device="cpu", seed=seed, image_size=32, batch=8)
     assert [(row["network"], row["condition"]) for row in rows] == [("fast", c) for c in ("none", "warped", "zoom")]
