@@ -12,8 +12,8 @@ where it lies on the image.
         --perturb zoom mount_angle --device cpu --seed 5
 
 Rows: network, condition, ``pos_rms`` (the position part of the action, 3 numbers), ``near_pos_rms`` (the same over
-the steps within 5 cm of the white cube before the grasp), ``gripper_agree``, ``ratio`` and ``near_ratio`` (each
-over the network's own as-rendered one).
+the steps within 5 cm of the white cube before the grasp) and ``near_xyz_rms`` (its x, y, z apart),
+``gripper_agree``, ``ratio`` and ``near_ratio`` (each over the network's own as-rendered one).
 """
 
 from __future__ import annotations
@@ -53,7 +53,8 @@ def fit(
     network: str, data: Dataset, warps: Augmentation, fit_steps: int, batch: int, lr: float, seed: int
 ) -> ActorCritic:
     """A pixel actor of preset ``network`` fitted by Adam to ``data``'s actions (each dimension's error weighted by
-    the inverse of its variance, as DAgger weighs it), every minibatch image warped by ``warps``."""
+    the inverse of its variance floored at 1e-4, close to DAgger's 1 / (variance + teacher_variance_eps)), every
+    minibatch image warped by ``warps``."""
     image_size = data["rgb"].shape[-1]
     model = ActorCritic(ModelConfig(network=network), action_dim=7, image_size=image_size, seed=seed)
     model.to(data["rgb"].device)

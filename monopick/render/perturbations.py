@@ -54,9 +54,8 @@ PERTURBATIONS: dict[str, Perturbation] = {
 """``train`` for training (its light elevations include the benchmark scene's 35 deg), ``train_camera`` its camera
 geometry alone (zoom and mount offset: what no transform of the learner's images imitates), ``train_camera_wide``
 the same at 1.5 times its ranges (still three quarters of the held-out ``zoom``'s and ``mount``'s smallest); every
-other entry lies
-outside ``train``'s ranges in the aspect it perturbs (held out); ``mount_offset`` and ``mount_angle`` are ``mount``'s
-two parts alone (which of them a policy fails)."""
+other entry lies outside every training look's ranges in the aspect it perturbs (held out); ``mount_offset`` and
+``mount_angle`` are ``mount``'s two parts alone (which of them a policy fails)."""
 
 ASPECTS: tuple[str, ...] = ("light", "tint", "noise", "camera")
 """What ``EnvConfig.appearance_scaled`` names: the light (direction and strength), the shapes' tints, the sensor noise,
