@@ -31,7 +31,7 @@ def ids(params: object) -> set[int]:
 
 
 @pytest.mark.parametrize("image_size", [64, 84, 32])
-@pytest.mark.parametrize("network", ["paper", "fast", "keypoints"])
+@pytest.mark.parametrize("network", ["paper", "fast", "keypoints", "relkeypoints"])
 def test_pixel_output_shapes(network: str, image_size: int, rng) -> None:
     cfg = ModelConfig(network=network)  # type: ignore[arg-type]
     m = ActorCritic(cfg, A, image_size=image_size, state_dim=K)
@@ -92,7 +92,7 @@ def test_fast_preset_shares_only_the_encoder() -> None:
     assert shared == ids(m.actor_encoder.parameters())
 
 
-@pytest.mark.parametrize("network", ["paper", "fast", "keypoints"])
+@pytest.mark.parametrize("network", ["paper", "fast", "keypoints", "relkeypoints"])
 def test_gradients_reach_both_branches(network: str, rng) -> None:
     m = ActorCritic(ModelConfig(network=network), A, image_size=32, state_dim=K)  # type: ignore[arg-type]
     obs = m.normalize_obs(make_obs(6, 32, fresh_gen(rng)))
@@ -182,3 +182,24 @@ def test_spatial_softmax_finds_a_peak_where_it_is(rng) -> None:
     mean_x, mean_y = (weights * xs).sum((2, 3)), (weights * ys[:, None]).sum((2, 3))
     expected = torch.cat([mean_x, mean_y, maps.double().mean((2, 3))], 1)
     torch.testing.assert_close(SpatialSoftmax()(maps).double(), expected, atol=1e-6, rtol=1e-6)
+
+
+def test_relative_keypoints_are_every_pair_of_offsets_and_stay_put_when_the_map_moves(rng) -> None:
+    gen = fresh_gen(rng)
+    c, h, w = 5, 12, 12
+    maps = torch.randn(2, c, h, w, generator=gen)
+    absolute, relative = SpatialSoftmax()(maps), SpatialSoftmax(relative=True)(maps)
+    pairs = [(i, j) for i in range(c) for j in range(i + 1, c)]
+    assert relative.shape == (2, 2 * len(pairs) + c)
+    expected_x = torch.stack([absolute[:, j] - absolute[:, i] for i, j in pairs], 1)
+    expected_y = torch.stack([absolute[:, c + j] - absolute[:, c + i] for i, j in pairs], 1)
+    torch.testing.assert_close(relative[:, : len(pairs)], expected_x)
+    torch.testing.assert_close(relative[:, len(pairs) : 2 * len(pairs)], expected_y)
+    # one-hot peaks inside the map, then the whole map moved by (dy, dx): the offsets are unchanged, the absolute
+    # positions are not
+    rows, cols = torch.randint(2, h - 4, (2, c), generator=gen), torch.randint(2, w - 4, (2, c), generator=gen)
+    peaks = torch.zeros(2, c, h, w).view(2, c, -1).scatter_(2, (rows * w + cols).unsqueeze(-1), 60.0).view(2, c, h, w)
+    dy, dx = (int(v) for v in torch.randint(1, 3, (2,), generator=gen))
+    moved = torch.roll(peaks, (dy, dx), (2, 3))
+    torch.testing.assert_close(SpatialSoftmax(True)(moved), SpatialSoftmax(True)(peaks), atol=1e-5, rtol=0)
+    assert not torch.allclose(SpatialSoftmax()(moved)[:, : 2 * c], SpatialSoftmax()(peaks)[:, : 2 * c], atol=1e-3)

@@ -63,6 +63,10 @@ class CnnPreset:
     keypoints: bool = False
     """Read the last conv map by a spatial softmax (each channel's expected image position and mean activation)
     instead of flattening it: sub-cell positions from a coarse map, for the last centimetres of a grasp."""
+    relative: bool = False
+    """With ``keypoints``: pass on only the keypoints' pairwise offsets (and mean activations), not where they lie
+    on the image, so that a move of the whole image (a turned camera mount) leaves the features as they were and
+    where the cube lies is read against what moves with the camera (the finger at the image's bottom)."""
 
 
 PRESETS: dict[str, CnnPreset] = {
@@ -91,6 +95,16 @@ PRESETS: dict[str, CnnPreset] = {
         share_encoder=True,
         keypoints=True,
     ),
+    "relkeypoints": CnnPreset(
+        convs=((16, 3, 2, 1), (32, 3, 2, 1), (32, 3, 1, 1)),
+        max_pool=False,
+        image_fc=256,
+        lowdim_fc=128,
+        head=(256, 128, 64),
+        share_encoder=True,
+        keypoints=True,
+        relative=True,
+    ),
 }
 
 STATE_HIDDEN: tuple[int, ...] = (256, 128, 64)
@@ -109,7 +123,14 @@ def _mlp(in_dim: int, hidden: Sequence[int]) -> nn.Sequential:
 
 class SpatialSoftmax(nn.Module):
     """Feature map (B, C, h, w) -> (B, 3C): per channel the softmax-weighted mean x and y in [-1, 1] (image left /
-    top is -1) and the channel's mean activation (whether the feature is there at all)."""
+    top is -1) and the channel's mean activation (whether the feature is there at all).
+
+    ``relative``: (B, C (C - 1) + C) instead, the x and y of every keypoint ``j`` minus every ``i < j`` and the
+    mean activations: unchanged when the whole map moves (as long as no feature leaves it)."""
+
+    def __init__(self, relative: bool = False) -> None:
+        super().__init__()
+        self.relative = relative
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         b, c, h, w = x.shape
@@ -118,6 +139,10 @@ class SpatialSoftmax(nn.Module):
         ys = torch.linspace(-1.0, 1.0, h, device=x.device)
         mean_x = (weights.sum(2) * xs).sum(-1)
         mean_y = (weights.sum(3) * ys).sum(-1)
+        if self.relative:
+            first, second = torch.triu_indices(c, c, offset=1, device=x.device)
+            mean_x = mean_x[:, second] - mean_x[:, first]
+            mean_y = mean_y[:, second] - mean_y[:, first]
         return torch.cat([mean_x, mean_y, x.mean((2, 3))], dim=1)
 
 
@@ -136,7 +161,7 @@ class ConvEncoder(nn.Module):
                 layers.append(nn.MaxPool2d(2))
             layers.append(nn.ELU())
             in_ch = out_ch
-        layers.append(SpatialSoftmax() if preset.keypoints else nn.Flatten())
+        layers.append(SpatialSoftmax(preset.relative) if preset.keypoints else nn.Flatten())
         self.convs = nn.Sequential(*layers)
         with torch.no_grad():
             flat = self.convs(torch.zeros(1, channels, image_size, image_size)).shape[1]
