@@ -29,11 +29,14 @@ PARTS: dict[str, slice] = {
     "none": slice(0, 0),
     "gripper": slice(6, 7),
     "translation": slice(0, 3),
+    "xy": slice(0, 2),
+    "height": slice(2, 3),
     "rotation": slice(3, 6),
     "arm": slice(0, 6),
     "all": slice(0, 7),
 }
-"""Which of the 7 action numbers (translation 0-2, rotation 3-5, gripper 6) the expert sets, per ``--part``."""
+"""Which of the 7 action numbers (translation 0-2: world x, y, z; rotation 3-5; gripper 6) the expert sets, per
+``--part`` (``xy`` and ``height``: the translation's horizontal and vertical parts apart)."""
 
 
 def handed_off(student: Policy, expert: Policy, part: str) -> Policy:

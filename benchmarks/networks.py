@@ -15,7 +15,7 @@ import torch
 
 from benchmarks.common import report
 from monopick.rl.config import ModelConfig
-from monopick.rl.networks import ActorCritic
+from monopick.rl.networks import PRESETS, ActorCritic
 
 STATE_DIM = 23
 
@@ -64,7 +64,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
     parser.add_argument("--channels-last", action="store_true", help="also time channels_last")
     args = parser.parse_args(argv)
     device = torch.device(args.device)
-    configs = [ModelConfig(network=n) for n in ("paper", "fast", "keypoints")]
+    configs = [ModelConfig(network=n) for n in PRESETS]  # type: ignore[arg-type]
     if args.channels_last:
         configs += [ModelConfig(network=n, channels_last=True) for n in ("paper", "fast")]
     configs.append(ModelConfig(obs_mode="state"))

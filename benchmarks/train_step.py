@@ -20,6 +20,7 @@ from benchmarks.common import report
 from monopick import EnvConfig, PickPlaceEnv
 from monopick.rl.config import TrainConfig
 from monopick.rl.learner import Learner
+from monopick.rl.networks import PRESETS
 from monopick.rl.runner import Runner
 
 
@@ -71,7 +72,7 @@ def main() -> None:
     parser.add_argument("--image-size", type=int, default=64)
     parser.add_argument("--horizon", type=int, default=32)
     parser.add_argument("--modes", nargs="+", default=["pixels", "state"], choices=("pixels", "state"))
-    parser.add_argument("--networks", nargs="+", default=["paper"], choices=("paper", "fast", "keypoints"))
+    parser.add_argument("--networks", nargs="+", default=["paper"], choices=tuple(PRESETS))
     parser.add_argument("--mini-epochs", nargs="+", type=int, default=[5], help="PPO passes over each rollout")
     parser.add_argument(
         "--critics",

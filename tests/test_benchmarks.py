@@ -61,9 +61,11 @@ def test_imitation_error_scores_the_student_on_the_perturbed_images(rng):
 
 def test_network_benchmark_times_every_preset_and_counts_parameters():
     from benchmarks.networks import main as networks
+    from monopick.rl.networks import PRESETS
 
+    assert {"paper", "fast", "keypoints", "relkeypoints"} <= set(PRESETS)
     rows = networks(["--batch-size", "4", "--image-size", "32", "--steps", "1", "--channels-last"])
-    assert [r["network"] for r in rows] == ["paper", "fast", "keypoints", "paper", "fast", "state"]
+    assert [r["network"] for r in rows] == [*PRESETS, "paper", "fast", "state"]
     assert all(r["samples_per_s"] > 0 and r["params"] > 1000 for r in rows)
     assert rows[0]["params"] > rows[1]["params"]  # the paper's network is the big one
 

@@ -31,7 +31,7 @@ def ids(params: object) -> set[int]:
 
 
 @pytest.mark.parametrize("image_size", [64, 84, 32])
-@pytest.mark.parametrize("network", ["paper", "fast", "keypoints", "relkeypoints"])
+@pytest.mark.parametrize("network", ["paper", "fast", "keypoints", "relkeypoints", "reloffsets"])
 def test_pixel_output_shapes(network: str, image_size: int, rng) -> None:
     cfg = ModelConfig(network=network)  # type: ignore[arg-type]
     m = ActorCritic(cfg, A, image_size=image_size, state_dim=K)
@@ -92,7 +92,7 @@ def test_fast_preset_shares_only_the_encoder() -> None:
     assert shared == ids(m.actor_encoder.parameters())
 
 
-@pytest.mark.parametrize("network", ["paper", "fast", "keypoints", "relkeypoints"])
+@pytest.mark.parametrize("network", ["paper", "fast", "keypoints", "relkeypoints", "reloffsets"])
 def test_gradients_reach_both_branches(network: str, rng) -> None:
     m = ActorCritic(ModelConfig(network=network), A, image_size=32, state_dim=K)  # type: ignore[arg-type]
     obs = m.normalize_obs(make_obs(6, 32, fresh_gen(rng)))
@@ -195,6 +195,8 @@ def test_relative_keypoints_are_every_pair_of_offsets_and_stay_put_when_the_map_
     expected_y = torch.stack([absolute[:, c + j] - absolute[:, c + i] for i, j in pairs], 1)
     torch.testing.assert_close(relative[:, : len(pairs)], expected_x)
     torch.testing.assert_close(relative[:, len(pairs) : 2 * len(pairs)], expected_y)
+    torch.testing.assert_close(relative[:, 2 * len(pairs) :], maps.mean((2, 3)))
+    torch.testing.assert_close(SpatialSoftmax(True, activations=False)(maps), relative[:, : 2 * len(pairs)])
     # one-hot peaks inside the map, then the whole map moved by (dy, dx): the offsets are unchanged, the absolute
     # positions are not
     rows, cols = torch.randint(2, h - 4, (2, c), generator=gen), torch.randint(2, w - 4, (2, c), generator=gen)

@@ -57,10 +57,11 @@ class ModelConfig:
 
     obs_mode: Literal["pixels", "state"] = "pixels"
     """'pixels': CNN on obs['rgb'] + FC on obs['cpe'] (the paper); 'state': MLP on obs['state']"""
-    network: Literal["paper", "fast", "keypoints", "relkeypoints"] = "paper"
+    network: Literal["paper", "fast", "keypoints", "relkeypoints", "reloffsets"] = "paper"
     """CNN preset for pixels mode: 'paper' (4 conv3x3 + max-pool, FC 768), 'fast' (strided convs, shared encoder),
     'keypoints' (3 convs read by a spatial softmax, shared encoder) or 'relkeypoints' (the same, only the keypoints'
-    offsets from each other read: indifferent to a move of the whole image)"""
+    offsets from each other read: indifferent to a move of the whole image) or 'reloffsets' (those offsets alone,
+    without each feature's mean activation)"""
     asymmetric_critic: bool = False
     """pixels mode only: the critic is an MLP on the privileged obs['state'] instead of a copy of the actor's network"""
     channels_last: bool = False

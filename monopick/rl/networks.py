@@ -67,6 +67,9 @@ class CnnPreset:
     """With ``keypoints``: pass on only the keypoints' pairwise offsets (and mean activations), not where they lie
     on the image, so that a move of the whole image (a turned camera mount) leaves the features as they were and
     where the cube lies is read against what moves with the camera (the finger at the image's bottom)."""
+    activations: bool = True
+    """With ``keypoints``: pass on each channel's mean activation too (whether its feature is in view at all);
+    without them, what the image holds reaches the head only through where its features lie."""
 
 
 PRESETS: dict[str, CnnPreset] = {
@@ -105,6 +108,17 @@ PRESETS: dict[str, CnnPreset] = {
         keypoints=True,
         relative=True,
     ),
+    "reloffsets": CnnPreset(
+        convs=((16, 3, 2, 1), (32, 3, 2, 1), (32, 3, 1, 1)),
+        max_pool=False,
+        image_fc=256,
+        lowdim_fc=128,
+        head=(256, 128, 64),
+        share_encoder=True,
+        keypoints=True,
+        relative=True,
+        activations=False,
+    ),
 }
 
 STATE_HIDDEN: tuple[int, ...] = (256, 128, 64)
@@ -126,11 +140,13 @@ class SpatialSoftmax(nn.Module):
     top is -1) and the channel's mean activation (whether the feature is there at all).
 
     ``relative``: (B, C (C - 1) + C) instead, the x and y of every keypoint ``j`` minus every ``i < j`` and the
-    mean activations: unchanged when the whole map moves (as long as no feature leaves it)."""
+    mean activations: unchanged when the whole map moves (as long as no feature leaves it). ``activations=False``
+    leaves the mean activations out (the last C columns)."""
 
-    def __init__(self, relative: bool = False) -> None:
+    def __init__(self, relative: bool = False, activations: bool = True) -> None:
         super().__init__()
         self.relative = relative
+        self.activations = activations
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         b, c, h, w = x.shape
@@ -143,7 +159,7 @@ class SpatialSoftmax(nn.Module):
             first, second = torch.triu_indices(c, c, offset=1, device=x.device)
             mean_x = mean_x[:, second] - mean_x[:, first]
             mean_y = mean_y[:, second] - mean_y[:, first]
-        return torch.cat([mean_x, mean_y, x.mean((2, 3))], dim=1)
+        return torch.cat([mean_x, mean_y, x.mean((2, 3))] if self.activations else [mean_x, mean_y], dim=1)
 
 
 class ConvEncoder(nn.Module):
@@ -161,7 +177,7 @@ class ConvEncoder(nn.Module):
                 layers.append(nn.MaxPool2d(2))
             layers.append(nn.ELU())
             in_ch = out_ch
-        layers.append(SpatialSoftmax(preset.relative) if preset.keypoints else nn.Flatten())
+        layers.append(SpatialSoftmax(preset.relative, preset.activations) if preset.keypoints else nn.Flatten())
         self.convs = nn.Sequential(*layers)
         with torch.no_grad():
             flat = self.convs(torch.zeros(1, channels, image_size, image_size)).shape[1]
