@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import torch
 from torch import nn
@@ -98,28 +98,9 @@ PRESETS: dict[str, CnnPreset] = {
         share_encoder=True,
         keypoints=True,
     ),
-    "relkeypoints": CnnPreset(
-        convs=((16, 3, 2, 1), (32, 3, 2, 1), (32, 3, 1, 1)),
-        max_pool=False,
-        image_fc=256,
-        lowdim_fc=128,
-        head=(256, 128, 64),
-        share_encoder=True,
-        keypoints=True,
-        relative=True,
-    ),
-    "reloffsets": CnnPreset(
-        convs=((16, 3, 2, 1), (32, 3, 2, 1), (32, 3, 1, 1)),
-        max_pool=False,
-        image_fc=256,
-        lowdim_fc=128,
-        head=(256, 128, 64),
-        share_encoder=True,
-        keypoints=True,
-        relative=True,
-        activations=False,
-    ),
 }
+PRESETS["relkeypoints"] = replace(PRESETS["keypoints"], relative=True)
+PRESETS["reloffsets"] = replace(PRESETS["relkeypoints"], activations=False)
 
 STATE_HIDDEN: tuple[int, ...] = (256, 128, 64)
 """Hidden sizes of the state-mode MLP."""
