@@ -6,7 +6,8 @@ under held-out rendered perturbations (``--perturb``, which the fit never saw). 
 env, so each network is scored on the same states): what a closed loop does with the error is
 ``benchmarks.held_warp``'s and ``monopick eval --perturb``'s. A network whose error under a perturbation stays near
 its as-rendered error has learnt where the cube lies relative to what moves with it (the visible finger), not
-where it lies on the image.
+where it lies on the image. With ``--margin M`` the fit's rollouts are rendered with M pixels beyond each edge
+(``EnvConfig.image_margin``), so that its warps cut true views out of them (the tests are rendered without).
 
     python -m benchmarks.encoder_invariance --networks fast keypoints --shift 2 --rotate-deg 2 --zoom 0.1 \
         --perturb zoom mount_angle --device cpu --seed 5
@@ -35,11 +36,16 @@ from monopick.rl.networks import PRESETS, ActorCritic
 Dataset = dict[str, torch.Tensor]
 
 
-def collect(look: str, num_envs: int, steps: int, seed: int, device: str | None, image_size: int) -> Dataset:
-    """The expert's rollouts under ``look`` (``"none"``: as rendered): ``rgb`` uint8 (S, 3, H, W), ``cpe`` (S, 3) [m],
-    ``action`` (S, 7) and ``phase`` int64 (S,) (index into :data:`benchmarks.imitation_error.PHASES`), with
-    S = num_envs x steps."""
-    env = PickPlaceEnv(EnvConfig(num_envs=num_envs, device=device, seed=seed, image_size=image_size, appearance=look))
+def collect(
+    look: str, num_envs: int, steps: int, seed: int, device: str | None, image_size: int, margin: int = 0
+) -> Dataset:
+    """The expert's rollouts under ``look`` (``"none"``: as rendered): ``rgb`` uint8 (S, 3, H, W) (H = W =
+    ``image_size + 2 * margin``), ``cpe`` (S, 3) [m], ``action`` (S, 7) and ``phase`` int64 (S,) (index into
+    :data:`benchmarks.imitation_error.PHASES`), with S = num_envs x steps."""
+    cfg = EnvConfig(
+        num_envs=num_envs, device=device, seed=seed, image_size=image_size, image_margin=margin, appearance=look
+    )
+    env = PickPlaceEnv(cfg)
     parts: dict[str, list[torch.Tensor]] = {"rgb": [], "cpe": [], "action": [], "phase": []}
     for _, obs, target, phase in expert_rollout(env, steps):
         parts["rgb"].append(obs["rgb"].clone())
@@ -50,12 +56,18 @@ def collect(look: str, num_envs: int, steps: int, seed: int, device: str | None,
 
 
 def fit(
-    network: str, data: Dataset, warps: Augmentation, fit_steps: int, batch: int, lr: float, seed: int
+    network: str,
+    data: Dataset,
+    warps: Augmentation,
+    fit_steps: int,
+    batch: int,
+    lr: float,
+    seed: int,
+    image_size: int = 64,
 ) -> ActorCritic:
-    """A pixel actor of preset ``network`` fitted by Adam to ``data``'s actions (each dimension's error weighted by
-    the inverse of its variance floored at 1e-4, close to DAgger's 1 / (variance + teacher_variance_eps)), every
-    minibatch image warped by ``warps``."""
-    image_size = data["rgb"].shape[-1]
+    """A pixel actor of preset ``network`` on ``image_size`` images fitted by Adam to ``data``'s actions (each
+    dimension's error weighted by the inverse of its variance floored at 1e-4, close to DAgger's 1 / (variance +
+    teacher_variance_eps)), every minibatch image warped by ``warps`` (cut from the margin ``data`` may have)."""
     model = ActorCritic(ModelConfig(network=network), action_dim=7, image_size=image_size, seed=seed)
     model.to(data["rgb"].device)
     model.update_normalizers({"cpe": data["cpe"]})
@@ -64,7 +76,7 @@ def fit(
     generator = torch.Generator(device=data["rgb"].device).manual_seed(seed)
     for _ in tqdm(range(fit_steps), desc=f"fit {network}", unit="step", leave=False):
         index = torch.randint(data["rgb"].shape[0], (batch,), generator=generator, device=data["rgb"].device)
-        obs = {"rgb": augment_images(data["rgb"][index], warps, generator), "cpe": data["cpe"][index]}
+        obs = {"rgb": augment_images(data["rgb"][index], warps, generator, image_size), "cpe": data["cpe"][index]}
         error = model.actor_mean(model.normalize_obs(obs)) - data["action"][index]
         loss = (error.square() * weights).mean()
         optimizer.zero_grad(set_to_none=True)
@@ -111,20 +123,23 @@ def measure(
     batch: int = 256,
     lr: float = 3e-4,
     train_look: str = "none",
+    margin: int = 0,
 ) -> list[dict]:
     """One row per (network, condition): as rendered, ``warped`` (the fit's own warps) and each of ``perturbs``,
-    on rollouts of the draw ``seed + 1`` (the fit's are ``seed``'s, rendered under ``train_look``)."""
-    train = collect(train_look, num_envs, steps, seed, device, image_size)
+    on rollouts of the draw ``seed + 1`` (the fit's are ``seed``'s, rendered under ``train_look`` with ``margin``
+    pixels beyond each edge)."""
+    train = collect(train_look, num_envs, steps, seed, device, image_size, margin)
     tests = {look: collect(look, num_envs, steps, seed + 1, device, image_size) for look in ("none", *perturbs)}
     plain = Augmentation()
     rows = []
     for network in networks:
-        model = fit(network, train, warps, fit_steps, batch, lr, seed)
+        model = fit(network, train, warps, fit_steps, batch, lr, seed, image_size)
         conditions = [("none", tests["none"], plain), ("warped", tests["none"], warps)]
         conditions += [(look, tests[look], plain) for look in perturbs]
         base = None
         for name, data, condition_warps in conditions:
-            row = {"benchmark": "encoder_invariance", "network": network, "train_look": train_look, "condition": name}
+            row = {"benchmark": "encoder_invariance", "network": network, "train_look": train_look, "margin": margin}
+            row["condition"] = name
             row |= score(model, data, condition_warps, seed)
             base = base or row
             row["ratio"] = round(row["pos_rms"] / base["pos_rms"], 2)
@@ -144,14 +159,17 @@ def main() -> None:
     parser.add_argument(
         "--train-look", choices=("none", *TRAINING_LOOKS), default="none", help="how the fit's rollouts are rendered"
     )
+    parser.add_argument(
+        "--margin", type=int, default=0, help="pixels rendered beyond each edge of the fit's images (RAD's crops)"
+    )
     parser.add_argument("--num-envs", type=int, default=32)
     parser.add_argument("--steps", type=int, default=200, help="expert steps per env, for the fit and each test")
     parser.add_argument("--fit-steps", type=int, default=2000, help="Adam steps of each network's fit")
     parser.add_argument("--device", default=None)
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
-    if args.shift < 0 or args.rotate_deg < 0 or not 0 <= args.zoom < 1:
-        parser.error("--shift and --rotate-deg must be >= 0 and --zoom in [0, 1)")
+    if args.shift < 0 or args.rotate_deg < 0 or not 0 <= args.zoom < 1 or args.margin < 0:
+        parser.error("--shift, --rotate-deg and --margin must be >= 0 and --zoom in [0, 1)")
     warps = Augmentation(shift=args.shift, rotate_deg=args.rotate_deg, zoom=args.zoom)
     rows = measure(
         args.networks,
@@ -163,6 +181,7 @@ def main() -> None:
         args.device,
         args.seed,
         train_look=args.train_look,
+        margin=args.margin,
     )
     columns = (
         "network",

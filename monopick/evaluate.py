@@ -169,7 +169,7 @@ class FailureRecorder:
 
     def __init__(self, env: PickPlaceEnv, folder: str | Path, per_cause: int = 3, fps: int = 30) -> None:
         self.env, self.folder, self.per_cause, self.fps = env, Path(folder), per_cause, fps
-        n, s, t = env.num_envs, env.image_size, env.cfg.episode_length
+        n, s, t = env.num_envs, env.render_size, env.cfg.episode_length
         self.eye = torch.zeros(t, n, 3, s, s, dtype=torch.uint8, device=env.device)
         self.side = torch.zeros_like(self.eye)
         self.side_view = ThirdPersonView(env.model, env.cfg.scene.table_center, n, s, renderer=env.cfg.renderer)

@@ -63,8 +63,8 @@ def trained_image_size(name: str | None) -> int | None:
 
 
 RUN_FIELDS = (
-    "num_envs", "device", "seed", "image_size", "renderer", "appearance", "appearance_strength", "appearance_share",
-    "grasped_starts", "stack_starts",
+    "num_envs", "device", "seed", "image_size", "image_margin", "renderer", "appearance", "appearance_strength",
+    "appearance_share", "grasped_starts", "stack_starts",
     "start_hand_offset", "validate_actions", "autoreset", "depth", "shadows", "physics_backend", "physics_threads",
 )  # fmt: skip
 """Env settings of a training run that are not the task a policy learned: an evaluation chooses its own."""

@@ -126,7 +126,7 @@ class PickStackVectorEnv(VectorEnv):
         self.num_envs, self.device = self.env.num_envs, self.env.device
         if not self.env.cfg.autoreset:
             self.metadata = dict(self.metadata, autoreset_mode=AutoresetMode.DISABLED)
-        self.single_observation_space = observation_space(self.keys, self.env.image_size)
+        self.single_observation_space = observation_space(self.keys, self.env.render_size)
         self.single_action_space = spaces.Box(-1.0, 1.0, (ACTION_DIM,), np.float32)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)

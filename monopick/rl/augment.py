@@ -8,7 +8,10 @@ the image mean in ``[1 - contrast, 1 + contrast]``, a gain per colour channel in
 same for each stacked frame), and Gaussian pixel noise of standard deviation ``noise`` (in grey levels of 255),
 independent per frame. With ``share`` < 1 only the first ``round(share * B)`` images are augmented and the others
 copied as they are (a minibatch drawn at random makes them a random subset): a fine-tuned student keeps seeing the
-plain images it was precise on beside the augmented ones. Every strength 0 returns the images unchanged. The
+plain images it was precise on beside the augmented ones. Every strength 0 returns the images unchanged. Images
+rendered with a margin (``EnvConfig.image_margin``) come out as their centre ``size`` square, and the shifts,
+rotations and zooms cut their views from the whole render (RAD's crops: a view zoomed out or turned shows what the
+camera sees beyond the bare image's edges, where a warp of the bare image repeats its edge's pixels). The
 geometric transforms are one bilinear resampling and the photometric ones one affine map per channel: on a CPU
 this is most of a DAgger update's time.
 
@@ -24,6 +27,8 @@ from dataclasses import dataclass, replace
 
 import torch
 from torch import nn
+
+from .networks import centre_crop
 
 
 @dataclass(frozen=True)
@@ -60,10 +65,13 @@ def _uniform(b: int, half_width: float, device: torch.device, generator: torch.G
     return 1.0 + half_width * (2.0 * torch.rand(b, generator=generator, device=device) - 1.0)
 
 
-def _draw_warps(b: int, h: int, w: int, aug: Augmentation, generator: torch.Generator, device) -> torch.Tensor:
-    """(B, 2, 3) affine maps of ``affine_grid`` for a shift, rotation and zoom per image of H x W pixels."""
+def _draw_warps(
+    b: int, h: int, w: int, aug: Augmentation, generator: torch.Generator, device, crop: float = 1.0
+) -> torch.Tensor:
+    """(B, 2, 3) affine maps of ``affine_grid`` for a shift, rotation and zoom per image of H x W pixels (those of
+    the input), for an output of ``crop`` times the input's side about its centre."""
     angle = math.radians(aug.rotate_deg) * (2.0 * torch.rand(b, generator=generator, device=device) - 1.0)
-    scale = 1.0 / _uniform(b, aug.zoom, device, generator)
+    scale = crop / _uniform(b, aug.zoom, device, generator)
     shift = aug.shift * (2.0 * torch.rand(2, b, generator=generator, device=device) - 1.0)
     cos, sin = torch.cos(angle) * scale, torch.sin(angle) * scale  # sampling a smaller area enlarges the content
     # affine_grid's coordinates span [-1, 1] over the image: one pixel is 2 / W across, 2 / H down
@@ -72,18 +80,21 @@ def _draw_warps(b: int, h: int, w: int, aug: Augmentation, generator: torch.Gene
     return torch.stack([row_x, row_y], 1)
 
 
-def _warp(images: torch.Tensor, warps: torch.Tensor) -> torch.Tensor:
-    """Float ``images`` (B, C, H, W) resampled through ``warps`` (B, 2, 3), bilinear, edges replicated (a camera
-    turned a little on its mount sees about this; DrQ's padded random crop is the whole-pixel shift)."""
+def _warp(images: torch.Tensor, warps: torch.Tensor, size: int | None = None) -> torch.Tensor:
+    """Float ``images`` (B, C, H, W) resampled through ``warps`` (B, 2, 3) to ``size`` x ``size`` (None: H x W),
+    bilinear, edges replicated (a camera turned a little on its mount sees about this; DrQ's padded random crop is
+    the whole-pixel shift)."""
     b, _, h, w = images.shape
-    grid = nn.functional.affine_grid(warps, [b, 1, h, w], align_corners=False)
+    out_h, out_w = (h, w) if size is None else (size, size)
+    grid = nn.functional.affine_grid(warps, [b, 1, out_h, out_w], align_corners=False)
     return nn.functional.grid_sample(images, grid, mode="bilinear", padding_mode="border", align_corners=False)
 
 
-def _resample(images: torch.Tensor, aug: Augmentation, generator: torch.Generator) -> torch.Tensor:
-    """Shift, rotation and zoom of float ``images`` (B, C, H, W) in one bilinear resampling, a draw per image."""
+def _resample(images: torch.Tensor, aug: Augmentation, generator: torch.Generator, size: int) -> torch.Tensor:
+    """Shift, rotation and zoom of float ``images`` (B, C, S, S) in one bilinear resampling, a draw per image, to
+    the centre ``size`` square's views."""
     b, _, h, w = images.shape
-    return _warp(images, _draw_warps(b, h, w, aug, generator, images.device))
+    return _warp(images, _draw_warps(b, h, w, aug, generator, images.device, crop=size / w), size)
 
 
 def _colour_gains(b: int, channels: int, aug: Augmentation, like: torch.Tensor, generator: torch.Generator):
@@ -99,21 +110,25 @@ def _colour_gains(b: int, channels: int, aug: Augmentation, like: torch.Tensor, 
     return gain
 
 
-def augment_images(images: torch.Tensor, aug: Augmentation, generator: torch.Generator) -> torch.Tensor:
-    """``images`` (B, C, H, W), uint8 or float in [0, 255], augmented per image (module doc); same dtype out."""
+def augment_images(
+    images: torch.Tensor, aug: Augmentation, generator: torch.Generator, size: int | None = None
+) -> torch.Tensor:
+    """``images`` (B, C, S, S), uint8 or float in [0, 255], augmented per image (module doc); same dtype out, of
+    ``size`` x ``size`` (None: S), views of the centre ``size`` square (S - size: twice the render's margin)."""
+    size = images.shape[-1] if size is None else size
     if not aug.active:
-        return images
+        return centre_crop(images, size)
     if aug.share < 1.0:
         count = round(aug.share * images.shape[0])
-        out = images.clone()
+        out = centre_crop(images, size).clone()
         if count:
-            out[:count] = augment_images(images[:count], replace(aug, share=1.0), generator)
+            out[:count] = augment_images(images[:count], replace(aug, share=1.0), generator, size)
         return out
     b, channels = images.shape[:2]
     if aug.moves_images:
-        out = _resample(images.float(), aug, generator)
+        out = _resample(images.float(), aug, generator, size)
     else:  # a copy: the steps below work in place, and the caller's images must stay as they were
-        out = images.to(torch.float32, copy=True)
+        out = centre_crop(images, size).to(torch.float32, copy=True)
     if aug.contrast > 0 or aug.brightness > 0 or aug.color > 0:
         # contrast about the image mean, then the gains, as one affine map per (image, channel): c x + (1 - c) m
         gain = _colour_gains(b, channels, aug, out, generator)

@@ -205,7 +205,7 @@ class DaggerRunner:
             index = torch.randint(filled, (minibatch,), generator=generator, device=learner.device)
             obs = {k: buf[index] for k, buf in self.buffer.items()}
             if "rgb" in obs:
-                obs["rgb"] = augment_images(obs["rgb"], augmentation, generator)
+                obs["rgb"] = augment_images(obs["rgb"], augmentation, generator, model.image_size)
             error = model.actor_mean(model.normalize_obs(obs)) - self.labels[index]
             loss = (error.square() * weights).mean()
             learner.optimizer.zero_grad(set_to_none=True)

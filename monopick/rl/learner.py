@@ -53,7 +53,9 @@ class Learner:
     Args:
         cfg: the learner's settings (``cfg.model`` shapes the networks).
         action_dim: A (7 for the arm).
-        image_size: H == W of obs["rgb"] (pixels mode).
+        image_size: H == W of the image the networks read (pixels mode).
+        image_margin: pixels of obs["rgb"] beyond each edge of that image (``EnvConfig.image_margin``): what the
+            rollouts store, and the update's augmentation cuts its views from.
         state_dim: K of obs["state"] (state mode / asymmetric critic).
         cpe_dim: width of obs["cpe"].
         device: torch device of the env.
@@ -67,8 +69,10 @@ class Learner:
         state_dim: int | None = None,
         cpe_dim: int = 3,
         device: torch.device | str = "cpu",
+        image_margin: int = 0,
     ) -> None:
         self.cfg = cfg
+        self.image_margin = int(image_margin)
         self.device = torch.device(device)
         self.action_dim = int(action_dim)
         self.model = ActorCritic(
@@ -103,16 +107,19 @@ class Learner:
             image_size=getattr(env, "image_size", None),
             state_dim=getattr(env, "state_dim", None),
             device=env.device,
+            image_margin=getattr(env, "image_margin", 0),
         )
 
     def obs_spec(self) -> ObsSpec:
-        """The observation entries the networks read: key -> (shape of one sample, dtype)."""
+        """The observation entries the networks read, as the env gives them (the image with its margin): key ->
+        (shape of one sample, dtype)."""
         m = self.model
         spec: dict[str, tuple[tuple[int, ...], torch.dtype]] = {}
         for k in m.obs_keys:
             if k == "rgb":
                 assert m.image_size is not None
-                spec[k] = ((3 * self.cfg.model.frame_stack, m.image_size, m.image_size), torch.uint8)
+                side = m.image_size + 2 * self.image_margin
+                spec[k] = ((3 * self.cfg.model.frame_stack, side, side), torch.uint8)
             elif k == "cpe":
                 spec[k] = ((m.cpe_dim,), torch.float32)
             else:

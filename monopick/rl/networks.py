@@ -3,7 +3,8 @@
 Inputs (dict of tensors, batch B):
 
     obs["rgb"]    uint8   (B, 3, H, W)  eye-in-hand image, H == W >= 32; scaled to [0, 1]
-                                         by /255 (no per-pixel normalisation)
+                                         by /255 (no per-pixel normalisation); a larger one (rendered with a
+                                         margin) is read at its centre H x W
     obs["cpe"]    float32 (B, 3)        grip-site position [m] (running-mean/std normalised)
     obs["state"]  float32 (B, K)        privileged state (running-mean/std normalised)
 
@@ -143,6 +144,21 @@ class SpatialSoftmax(nn.Module):
         return torch.cat([mean_x, mean_y, x.mean((2, 3))] if self.activations else [mean_x, mean_y], dim=1)
 
 
+def centre_crop(images: torch.Tensor, size: int) -> torch.Tensor:
+    """The centre ``size`` x ``size`` square of ``images`` (..., S, S) (a view; ``images`` itself when S == size).
+    ``ValueError`` when S < size or S - size is odd (no centre square)."""
+    side = images.shape[-1]
+    if side == size:
+        return images
+    if side < size or (side - size) % 2 or images.shape[-2] != side:
+        raise ValueError(
+            f"images of {tuple(images.shape[-2:])} px have no centre {size} x {size} square: expected {size} px, or "
+            f"{size} + 2 x a margin (EnvConfig.image_margin) on both sides"
+        )
+    margin = (side - size) // 2
+    return images[..., margin : margin + size, margin : margin + size]
+
+
 class ConvEncoder(nn.Module):
     """uint8 image (B, C, H, W) -> features (B, preset.image_fc); C = 3 x stacked frames."""
 
@@ -169,6 +185,9 @@ class ConvEncoder(nn.Module):
         self.channels_last = channels_last
 
     def forward(self, rgb: torch.Tensor) -> torch.Tensor:
+        """``rgb`` (B, C, S, S) with S >= ``image_size``: a larger image (rendered with ``EnvConfig.image_margin``)
+        is read at its centre ``image_size`` square, the image rendered without the margin."""
+        rgb = centre_crop(rgb, self.image_size)
         fmt = torch.channels_last if self.channels_last else torch.contiguous_format
         x = rgb.to(dtype=torch.float32, memory_format=fmt)
         x = x.mul_(1.0 / 255.0) if rgb.dtype == torch.uint8 else x * (1.0 / 255.0)

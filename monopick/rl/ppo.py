@@ -104,7 +104,8 @@ class PPO:
         cfg, update = self.cfg.ppo, self.cfg.update
         obs = mb.obs
         if "rgb" in obs:
-            obs = dict(obs, rgb=augment_images(obs["rgb"], update.augmentation, learner.minibatch_generator))
+            rgb = augment_images(obs["rgb"], update.augmentation, learner.minibatch_generator, model.image_size)
+            obs = dict(obs, rgb=rgb)
         mu, v = model(model.normalize_obs(obs))
         log_std = model.action_log_std()
         ratio = torch.exp(gaussian_log_prob(mb.actions, mu, log_std) - mb.log_probs)

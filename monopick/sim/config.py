@@ -6,6 +6,7 @@ only where a device has to be resolved."""
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field, fields
 from typing import Any
@@ -46,6 +47,12 @@ class EnvConfig:
     """Seed of every random draw (resets, joint noise)."""
     image_size: int = 64
     """Side of the square eye-in-hand image [px]."""
+    image_margin: int = 0
+    """Pixels rendered beyond each edge of the image at the same focal length (a wider field of view on a larger
+    image, so ``obs["rgb"]`` is (N, 3, S, S) with S = ``image_size + 2 * image_margin``), for training: the
+    learner's shifts, turns and zooms cut true pinhole views out of it (RAD's crops) where a warp of the bare image
+    could only repeat its edge's pixels; a network reads the centre ``image_size`` square, which is the image as
+    rendered without a margin. Not kept when a trained policy is evaluated."""
     renderer: str = "warp"
     """Camera back end: ``"warp"`` (ours), ``"newton"`` (Newton's SensorCamera, the reference) or ``"none"``: no
     camera at all, for state policies (``obs`` then has no ``"rgb"``; a step skips the render)."""
@@ -204,10 +211,22 @@ class EnvConfig:
         """The device string after resolving ``None``."""
         return resolve_device(self.device)
 
+    @property
+    def render_size(self) -> int:
+        """Side of the rendered image [px]: ``image_size`` plus the margin on both sides."""
+        return self.image_size + 2 * self.image_margin
+
+    @property
+    def render_fov_deg(self) -> float:
+        """Horizontal field of view of the rendered image [deg]: ``fov_deg`` widened by the margin at the same focal
+        length in pixels, so that the centre ``image_size`` square sees what ``fov_deg`` does."""
+        half = math.tan(math.radians(self.fov_deg) / 2.0) * self.render_size / self.image_size
+        return math.degrees(2.0 * math.atan(half))
+
     def validate(self) -> None:
         """Raise ``TypeError`` / ``ValueError`` naming the first field that cannot work."""
-        for name in ("num_envs", "seed", "image_size", "episode_length", "physics_substeps", "solver_iterations",
-                     "solver_ls_iterations", "success_settle_steps"):  # fmt: skip
+        for name in ("num_envs", "seed", "image_size", "image_margin", "episode_length", "physics_substeps",
+                     "solver_iterations", "solver_ls_iterations", "success_settle_steps"):  # fmt: skip
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int):
                 raise TypeError(f"EnvConfig.{name} must be an int, got {type(value).__name__} {value!r}")
@@ -215,6 +234,11 @@ class EnvConfig:
             raise ValueError(f"EnvConfig.num_envs must be >= 1, got {self.num_envs}")
         if not 8 <= self.image_size <= MAX_IMAGE_SIZE:
             raise ValueError(f"EnvConfig.image_size must be in [8, {MAX_IMAGE_SIZE}] px, got {self.image_size}")
+        if not 0 <= self.image_margin <= (MAX_IMAGE_SIZE - self.image_size) // 2:
+            raise ValueError(
+                f"EnvConfig.image_margin must be in [0, {(MAX_IMAGE_SIZE - self.image_size) // 2}] px (the rendered "
+                f"image at most {MAX_IMAGE_SIZE} px), got {self.image_margin}"
+            )
         if self.episode_length < 1:
             raise ValueError(f"EnvConfig.episode_length must be >= 1, got {self.episode_length}")
         if self.physics_substeps < 1:

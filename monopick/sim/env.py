@@ -1,6 +1,7 @@
 """The batched pick-and-stack environment.
 
-Contract (N = ``num_envs``, H = W = ``image_size``, K = :data:`STATE_DIM`; every tensor lives on ``env.device``)::
+Contract (N = ``num_envs``, H = W = ``image_size + 2 * image_margin``, K = :data:`STATE_DIM`; every tensor lives on
+``env.device``)::
 
     obs = env.reset()
     obs["rgb"]    uint8   (N, 3, H, W)  eye-in-hand camera (absent with ``renderer="none"``: no render at all)
@@ -83,6 +84,10 @@ class PickPlaceEnv:
         self.cfg = cfg
         self.num_envs = cfg.num_envs
         self.image_size = cfg.image_size
+        """Side of the image a network reads [px]."""
+        self.image_margin = cfg.image_margin
+        self.render_size = cfg.render_size
+        """Side of ``obs["rgb"]`` [px]: ``image_size`` and its margin (``EnvConfig.image_margin``)."""
         self.wp_device = wp.get_device(cfg.resolved_device())
         self.device = torch.device(wp.device_to_torch(self.wp_device))
 
@@ -96,7 +101,7 @@ class PickPlaceEnv:
             )  # fmt: skip
             self.state, self.control = self.physics.state, self.physics.control
             camera = cfg.renderer != "none"
-            self.buffers = EnvBuffers(cfg.num_envs, cfg.image_size, cfg.depth, self.device, camera=camera)
+            self.buffers = EnvBuffers(cfg.num_envs, cfg.render_size, cfg.depth, self.device, camera=camera)
             self.obs, self.info = self.buffers.obs, self.buffers.info
             # MuJoCo-Warp ORs each world's overflows into its own array: info reads it without a copy
             self.info["solver_overflow"] = wp.to_torch(self.physics.overflow)
@@ -118,7 +123,13 @@ class PickPlaceEnv:
             self.camera = None
             if camera:
                 self.camera = make_camera(
-                    cfg.renderer, self.model, cfg.image_size, cfg.image_size, cfg.fov_deg, cfg.depth, cfg.shadows
+                    cfg.renderer,
+                    self.model,
+                    cfg.render_size,
+                    cfg.render_size,
+                    cfg.render_fov_deg,
+                    cfg.depth,
+                    cfg.shadows,
                 )
             self._camera_poses = wp.zeros(n, dtype=wp.transform)
             self.appearance = None
