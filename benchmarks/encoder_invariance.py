@@ -63,11 +63,13 @@ def fit(
     batch: int,
     lr: float,
     seed: int,
-    image_size: int = 64,
+    image_size: int | None = None,
 ) -> ActorCritic:
-    """A pixel actor of preset ``network`` on ``image_size`` images fitted by Adam to ``data``'s actions (each
-    dimension's error weighted by the inverse of its variance floored at 1e-4, close to DAgger's 1 / (variance +
-    teacher_variance_eps)), every minibatch image warped by ``warps`` (cut from the margin ``data`` may have)."""
+    """A pixel actor of preset ``network`` on ``image_size`` images (None: ``data``'s side) fitted by Adam to
+    ``data``'s actions (each dimension's error weighted by the inverse of its variance floored at 1e-4, close to
+    DAgger's 1 / (variance + teacher_variance_eps)), every minibatch image warped by ``warps`` (cut from the margin
+    ``data`` may have)."""
+    image_size = image_size or data["rgb"].shape[-1]
     model = ActorCritic(ModelConfig(network=network), action_dim=7, image_size=image_size, seed=seed)
     model.to(data["rgb"].device)
     model.update_normalizers({"cpe": data["cpe"]})

@@ -52,15 +52,16 @@ def test_evolution_strategy_improves_monotonically_and_counts_its_evaluations(rn
 
 def test_grad_demo_sysid_beats_its_start_and_writes_its_outputs(tmp_path, capsys, rng):
     out = tmp_path / "sysid"
-    # 8 worlds: the median start error of 3 is sometimes ~1 %, which 10 evaluations cannot halve (1 seed in 4)
-    code = main(["sysid", "--num-envs", "8", "--iterations", "16", "--device", "cpu", "--out", str(out), "--json",
+    # 8 worlds: the median start error of 3 is sometimes ~1 %, which 10 evaluations cannot halve (1 seed in 4), and
+    # 16 missed halving a 4 % one by a hair (MONOPICK_TEST_SEED=2091670341): 24
+    code = main(["sysid", "--num-envs", "8", "--iterations", "24", "--device", "cpu", "--out", str(out), "--json",
                  "--quiet", "--seed", str(rng.integers(1000))])  # fmt: skip
     assert code == 0
     summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert summary == {**json.loads((out / "summary.json").read_text()), "figures": summary["figures"]}
     for name in ("friction_pct", "mass_pct"):
         assert summary["gradient"]["median_errors"][name] < 0.5 * summary["initial_median_errors"][name]
-    assert summary["gradient"]["evaluations"] == summary["baseline"]["evaluations"] >= 16
+    assert summary["gradient"]["evaluations"] == summary["baseline"]["evaluations"] >= 24
     assert all((out / f).stat().st_size > 0 for f in ("curves.png", "result.png"))
 
 

@@ -5,9 +5,9 @@ import pytest
 import torch
 
 from monopick import EnvConfig, PickPlaceEnv
-from monopick.rl.augment import Augmentation, augment_images
+from monopick.rl.augment import Augmentation, augment_images, centre_crop
 from monopick.rl.config import ModelConfig
-from monopick.rl.networks import ActorCritic, centre_crop
+from monopick.rl.networks import ActorCritic
 from monopick.train import train
 from monopick.training.checkpoints import load_checkpoint
 

@@ -28,7 +28,20 @@ from dataclasses import dataclass, replace
 import torch
 from torch import nn
 
-from .networks import centre_crop
+
+def centre_crop(images: torch.Tensor, size: int) -> torch.Tensor:
+    """The centre ``size`` x ``size`` square of ``images`` (..., S, S) (a view; ``images`` itself when S == size).
+    ``ValueError`` when S < size or S - size is odd (no centre square)."""
+    side = images.shape[-1]
+    if side == size:
+        return images
+    if side < size or (side - size) % 2 or images.shape[-2] != side:
+        raise ValueError(
+            f"images of {tuple(images.shape[-2:])} px have no centre {size} x {size} square: expected {size} px, or "
+            f"{size} + 2 x a margin (EnvConfig.image_margin) on both sides"
+        )
+    margin = (side - size) // 2
+    return images[..., margin : margin + size, margin : margin + size]
 
 
 @dataclass(frozen=True)

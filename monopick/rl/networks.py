@@ -43,6 +43,7 @@ from dataclasses import dataclass, replace
 import torch
 from torch import nn
 
+from .augment import centre_crop
 from .config import ModelConfig
 from .normalize import RunningMeanStd
 
@@ -142,21 +143,6 @@ class SpatialSoftmax(nn.Module):
             mean_x = mean_x[:, second] - mean_x[:, first]
             mean_y = mean_y[:, second] - mean_y[:, first]
         return torch.cat([mean_x, mean_y, x.mean((2, 3))] if self.activations else [mean_x, mean_y], dim=1)
-
-
-def centre_crop(images: torch.Tensor, size: int) -> torch.Tensor:
-    """The centre ``size`` x ``size`` square of ``images`` (..., S, S) (a view; ``images`` itself when S == size).
-    ``ValueError`` when S < size or S - size is odd (no centre square)."""
-    side = images.shape[-1]
-    if side == size:
-        return images
-    if side < size or (side - size) % 2 or images.shape[-2] != side:
-        raise ValueError(
-            f"images of {tuple(images.shape[-2:])} px have no centre {size} x {size} square: expected {size} px, or "
-            f"{size} + 2 x a margin (EnvConfig.image_margin) on both sides"
-        )
-    margin = (side - size) // 2
-    return images[..., margin : margin + size, margin : margin + size]
 
 
 class ConvEncoder(nn.Module):
